@@ -1,0 +1,1 @@
+# One benchmark program per stage; each prints a table. Results: bench/RESULTS.md.

@@ -1,0 +1,12 @@
+add_library(elevate3d_core STATIC
+  atomic_write.cpp
+  camera.cpp
+  image.cpp
+  image_io.cpp
+  mesh.cpp
+  mesh_check.cpp
+  transform.cpp
+)
+target_link_libraries(elevate3d_core
+  PUBLIC elevate3d_options Eigen3::Eigen
+  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs spdlog::spdlog)

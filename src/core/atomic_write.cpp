@@ -1,0 +1,54 @@
+#include "core/atomic_write.hpp"
+
+#include <atomic>
+#include <string>
+#include <system_error>
+#include <unistd.h>
+
+#include "core/error.hpp"
+
+namespace e3d {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path temporary_sibling(const fs::path& target) {
+  static std::atomic<unsigned> counter{0};
+  const std::string stem = target.stem().string();
+  const std::string tag = ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  return target.parent_path() / ("." + stem + tag + target.extension().string());
+}
+
+}  // namespace
+
+void write_atomically(const fs::path& target, const std::function<void(const fs::path& tmp)>& write) {
+  const fs::path dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    throw IoError("cannot write '" + target.string() + "': directory '" + dir.string() +
+                  "' does not exist");
+  }
+  const fs::path tmp = temporary_sibling(target);
+  try {
+    write(tmp);
+  } catch (...) {
+    fs::remove(tmp, ec);
+    throw;
+  }
+  fs::rename(tmp, target, ec);
+  if (ec) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw IoError("cannot rename '" + tmp.string() + "' to '" + target.string() + "': " +
+                  ec.message());
+  }
+}
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+}  // namespace e3d

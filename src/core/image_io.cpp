@@ -1,0 +1,139 @@
+#include "core/image_io.hpp"
+
+#include <algorithm>
+#include <cstdlib>
+#include <mutex>
+#include <string>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/atomic_write.hpp"
+#include "core/error.hpp"
+
+namespace e3d {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// OpenCV reads both settings once, on first use of imgcodecs: EXR support is off unless asked
+// for, and the pixel limit defaults to 2^30. Ours is lower (Image::kMaxPixels) so that a hostile
+// header is refused before OpenCV allocates for it.
+void configure_opencv_codecs() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    ::setenv("OPENCV_IO_ENABLE_OPENEXR", "1", 0);
+    ::setenv("OPENCV_IO_MAX_IMAGE_PIXELS", std::to_string(Image::kMaxPixels).c_str(), 0);
+  });
+}
+
+Image mat_to_rgb_image(const cv::Mat& decoded) {
+  cv::Mat rgb;
+  switch (decoded.channels()) {
+    case 1: rgb = decoded; break;
+    case 2: cv::cvtColor(decoded, rgb, cv::COLOR_GRAY2RGB); break;  // grey+alpha decodes rarely
+    case 3: cv::cvtColor(decoded, rgb, cv::COLOR_BGR2RGB); break;
+    case 4: cv::cvtColor(decoded, rgb, cv::COLOR_BGRA2RGBA); break;
+    default: throw InputError("image with " + std::to_string(decoded.channels()) + " channels");
+  }
+  return from_mat(rgb);
+}
+
+std::string lower_extension(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
+// Converts to the cv::Mat OpenCV's encoders expect: BGR(A) order, 8U/16U/32F.
+cv::Mat encodable_mat(const Image& image, int cv_depth) {
+  cv::Mat m = to_mat(image);
+  if (image.channels() == 3) cv::cvtColor(m, m, cv::COLOR_RGB2BGR);
+  if (image.channels() == 4) cv::cvtColor(m, m, cv::COLOR_RGBA2BGRA);
+  if (cv_depth == CV_32F) return m;
+  const double scale = cv_depth == CV_16U ? 65535.0 : 255.0;
+  cv::Mat clamped;
+  cv::min(cv::max(m, 0.0), 1.0, clamped);
+  cv::Mat out;
+  clamped.convertTo(out, cv_depth, scale);  // convertTo rounds to nearest
+  return out;
+}
+
+}  // namespace
+
+Image read_image(const fs::path& path) {
+  configure_opencv_codecs();
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) {
+    throw IoError("cannot read image '" + path.string() + "': no such file");
+  }
+  cv::Mat decoded;
+  try {
+    decoded = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw InputError("cannot decode image '" + path.string() + "': " + e.what());
+  }
+  if (decoded.empty()) {
+    throw InputError("'" + path.string() +
+                     "' is not an image OpenCV can decode (PNG, JPEG, EXR, ...), or it is corrupt");
+  }
+  return mat_to_rgb_image(decoded);
+}
+
+Image decode_image(std::span<const std::uint8_t> bytes, const std::string& what) {
+  configure_opencv_codecs();
+  if (bytes.empty()) throw InputError(what + ": image data is empty");
+  cv::Mat decoded;
+  try {
+    const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,
+                         const_cast<std::uint8_t*>(bytes.data()));
+    decoded = cv::imdecode(buffer, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw InputError(what + ": cannot decode image: " + e.what());
+  }
+  if (decoded.empty()) throw InputError(what + ": data is not a decodable image, or it is corrupt");
+  return mat_to_rgb_image(decoded);
+}
+
+void write_image(const fs::path& path, const Image& image, BitDepth depth) {
+  configure_opencv_codecs();
+  if (image.empty()) throw InputError("cannot write an empty image to '" + path.string() + "'");
+  const std::string ext = lower_extension(path);
+  int cv_depth = CV_8U;
+  if (ext == ".exr") {
+    cv_depth = CV_32F;
+  } else if (ext == ".png") {
+    cv_depth = depth == BitDepth::k16 ? CV_16U : CV_8U;
+  } else if (ext == ".jpg" || ext == ".jpeg") {
+    if (image.channels() == 4) {
+      throw InputError("cannot write '" + path.string() + "': JPEG has no alpha channel");
+    }
+  } else {
+    throw InputError("cannot write '" + path.string() + "': unknown image extension '" + ext +
+                     "' (use .png, .jpg or .exr)");
+  }
+  const cv::Mat m = encodable_mat(image, cv_depth);
+  write_atomically(path, [&](const fs::path& tmp) {
+    bool ok = false;
+    try {
+      ok = cv::imwrite(tmp.string(), m);
+    } catch (const cv::Exception& e) {
+      throw IoError("cannot write image '" + path.string() + "': " + e.what());
+    }
+    if (!ok) throw IoError("cannot write image '" + path.string() + "'");
+  });
+}
+
+std::vector<std::uint8_t> encode_png(const Image& image, BitDepth depth) {
+  configure_opencv_codecs();
+  if (image.empty()) throw InputError("cannot encode an empty image as PNG");
+  const cv::Mat m = encodable_mat(image, depth == BitDepth::k16 ? CV_16U : CV_8U);
+  std::vector<std::uint8_t> bytes;
+  if (!cv::imencode(".png", m, bytes)) throw IoError("PNG encoding failed");
+  return bytes;
+}
+
+}  // namespace e3d

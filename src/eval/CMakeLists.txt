@@ -1,0 +1,6 @@
+add_library(elevate3d_eval STATIC
+  degrade.cpp
+)
+target_link_libraries(elevate3d_eval
+  PUBLIC elevate3d_core elevate3d_geometry
+  PRIVATE opencv_core opencv_imgproc spdlog::spdlog)

@@ -1,0 +1,1 @@
+#include "render/texture_sample.hpp"

@@ -5,6 +5,7 @@ add_library(elevate3d_core STATIC
   image_io.cpp
   mesh.cpp
   mesh_check.cpp
+  primitives.cpp
   transform.cpp
 )
 target_link_libraries(elevate3d_core

@@ -31,11 +31,11 @@ enum class WrapMode { kRepeat, kClamp, kMirror };
 const char* to_string(WrapMode mode);
 
 struct Material {
-  std::string name;
+  std::string name{};
   Eigen::Vector4f base_color_factor = Eigen::Vector4f::Ones();  // RGBA multiplier
   // Base-colour texture, shared so that copies of a mesh do not copy texels. Null: no texture.
-  std::shared_ptr<const Image> base_color_texture;
-  std::string texture_name;  // file name or glTF image name, for reports and export
+  std::shared_ptr<const Image> base_color_texture{};
+  std::string texture_name{};  // file name or glTF image name, for reports and export
   WrapMode wrap_u = WrapMode::kRepeat;
   WrapMode wrap_v = WrapMode::kRepeat;
 };

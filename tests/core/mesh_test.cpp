@@ -81,3 +81,42 @@ TEST(Mesh, VertexNormalsOfAPlaneAreItsNormal) {
 
 }  // namespace
 }  // namespace e3d
+
+#include "core/primitives.hpp"
+
+namespace e3d {
+namespace {
+
+TEST(Primitives, IcosphereIsOnTheSphereAndOutwardFacing) {
+  Mesh s = make_icosphere(3, 0.5f);
+  EXPECT_EQ(s.faces.size(), 20u * 64u);
+  double area = 0;
+  for (std::size_t f = 0; f < s.faces.size(); ++f) {
+    area += face_area(s, f);
+    const Eigen::Vector3f c = (s.positions[static_cast<std::size_t>(s.faces[f][0])] +
+                               s.positions[static_cast<std::size_t>(s.faces[f][1])] +
+                               s.positions[static_cast<std::size_t>(s.faces[f][2])]) / 3.0f;
+    EXPECT_GT(face_normal(s, f).dot(c), 0.0f);
+  }
+  for (const auto& p : s.positions) EXPECT_NEAR(p.norm(), 0.5f, 1e-6f);
+  // An inscribed polyhedron has slightly less area than the sphere (0.5% at 3 subdivisions).
+  EXPECT_LT(area, 3.14159265);
+  EXPECT_GT(area, 0.99 * 3.14159265);
+  EXPECT_NO_THROW(sanitize_mesh(s, "icosphere"));
+}
+
+TEST(Primitives, CubeAndQuadFacesPointAlongTheirNormals) {
+  const Mesh c = make_cube(1.0f);
+  for (std::size_t f = 0; f < c.faces.size(); ++f) {
+    const Eigen::Vector3f n = c.normals[static_cast<std::size_t>(c.normal_faces[f][0])];
+    EXPECT_TRUE(face_normal(c, f).isApprox(n)) << f;
+  }
+  const Mesh q = make_quad(0.5f, 3);
+  EXPECT_EQ(q.faces.size(), 18u);
+  for (std::size_t f = 0; f < q.faces.size(); ++f) {
+    EXPECT_TRUE(face_normal(q, f).isApprox(Eigen::Vector3f(0, 0, 1)));
+  }
+}
+
+}  // namespace
+}  // namespace e3d

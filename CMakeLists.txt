@@ -51,6 +51,7 @@ add_subdirectory(src/io)
 add_subdirectory(src/render)
 add_subdirectory(src/geometry)
 add_subdirectory(src/eval)
+add_subdirectory(src/views)
 add_subdirectory(apps)
 
 if(ELEVATE3D_BUILD_TESTS)

@@ -1,1 +1,83 @@
-int main() { return 0; }
+// elevate3d: command-line front end of the library. A thin client: parsing, logging set-up and the
+// mapping of exceptions to exit codes live here, everything else in src/.
+
+#include <cstdio>
+#include <exception>
+#include <map>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "apps/commands.hpp"
+#include "core/atomic_write.hpp"
+#include "core/error.hpp"
+#include "elevate3d/version.hpp"
+
+namespace e3d::cli {
+
+void refuse_overwriting_input(const std::string& input, const std::string& output) {
+  if (same_file(input, output)) {
+    throw InputError("output '" + output + "' is the input file; choose another output path " +
+                     "(inputs are never overwritten)");
+  }
+}
+
+}  // namespace e3d::cli
+
+int main(int argc, char** argv) {
+  // Log to stderr so that stdout carries only results (e.g. `info --json`).
+  auto logger = spdlog::stderr_color_mt("elevate3d");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("%^%l%$: %v");
+
+  CLI::App app{"elevate3d: refine low-quality textured 3D models (Elevate3D, SIGGRAPH 2025)",
+               "elevate3d"};
+  app.set_version_flag("--version", std::string("elevate3d ") + e3d::kVersion);
+  app.require_subcommand(1);
+  bool verbose = false;
+  bool quiet = false;
+  app.add_flag("-v,--verbose", verbose, "Log debug messages");
+  app.add_flag("-q,--quiet", quiet, "Log errors only");
+
+  std::map<CLI::App*, e3d::cli::Command> commands;
+  auto add = [&](const char* name, const char* help, auto registrar) {
+    CLI::App* sub = app.add_subcommand(name, help);
+    commands[sub] = registrar(*sub);
+  };
+  add("info", "Print counts, bounds, materials, textures, UV range and problems of a model",
+      e3d::cli::add_info);
+  add("render", "Render G-buffer images and a contact sheet of a model from a set of views",
+      e3d::cli::add_render);
+  add("degrade", "Make a low-quality copy: simplify (UV seams kept) and blur the textures",
+      e3d::cli::add_degrade);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);  // prints help / version / the usage error
+    return code == 0 ? 0 : 1;
+  }
+  spdlog::set_level(quiet ? spdlog::level::err
+                          : (verbose ? spdlog::level::debug : spdlog::level::info));
+
+  try {
+    for (const auto& [sub, run] : commands) {
+      if (sub->parsed()) run();
+    }
+  } catch (const e3d::InputError& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  } catch (const e3d::IoError& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    spdlog::error("internal error: {}", e.what());
+    return 2;
+  } catch (...) {
+    spdlog::error("internal error of unknown type");
+    return 2;
+  }
+  return 0;
+}

@@ -1,10 +1,12 @@
 add_library(elevate3d_core STATIC
   atomic_write.cpp
   camera.cpp
+  contact_sheet.cpp
   image.cpp
   image_io.cpp
   mesh.cpp
   mesh_check.cpp
+  mesh_stats.cpp
   primitives.cpp
   transform.cpp
 )

@@ -20,3 +20,14 @@ void write_atomically(const std::filesystem::path& target,
 bool same_file(const std::filesystem::path& a, const std::filesystem::path& b);
 
 }  // namespace e3d
+
+namespace e3d {
+
+// Directory outputs: calls `write(tmp_dir)` with a fresh temporary directory beside `target`,
+// then replaces `target` by it (an existing target is moved aside first and removed only after
+// the new one is in place). If `write` throws, the temporary directory is removed and `target`
+// is left as it was.
+void write_directory_atomically(const std::filesystem::path& target,
+                                const std::function<void(const std::filesystem::path& tmp)>& write);
+
+}  // namespace e3d

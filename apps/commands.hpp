@@ -1,0 +1,21 @@
+#pragma once
+// Subcommands of the `elevate3d` tool. Each registers its options on the CLI11 app and returns
+// the function that runs it; the functions throw e3d::Error subclasses, which main() maps to exit
+// codes (0 ok, 1 bad input or usage, 2 internal error).
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace e3d::cli {
+
+using Command = std::function<void()>;
+
+Command add_info(CLI::App& app);
+Command add_render(CLI::App& app);
+Command add_degrade(CLI::App& app);
+
+// Refuses an output path that names the input file (inputs are never overwritten).
+void refuse_overwriting_input(const std::string& input, const std::string& output);
+
+}  // namespace e3d::cli

@@ -1,0 +1,1 @@
+e3d_add_test(test_views SOURCES presets_test.cpp LIBS elevate3d_views)

@@ -1,3 +1,5 @@
+#include <cctype>
+#include <filesystem>
 #include <string>
 
 #include <spdlog/spdlog.h>
@@ -19,6 +21,11 @@ struct DegradeArgs {
 
 void run_degrade(const DegradeArgs& args) {
   refuse_overwriting_input(args.input, args.output);
+  std::string ext = std::filesystem::path(args.output).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".glb" && ext != ".obj") {
+    throw InputError("output '" + args.output + "': write .glb or .obj (got '" + ext + "')");
+  }
   const Mesh mesh = read_mesh(args.input);
   DegradeReport report;
   const Mesh degraded = degrade(mesh, args.options, &report);

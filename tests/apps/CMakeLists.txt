@@ -1,1 +1,4 @@
-# tests for src/apps: see tests/CMakeLists.txt for e3d_add_test
+# End-to-end tests of the command-line tool: run the real binary, check exit codes and outputs.
+e3d_add_test(test_cli SOURCES cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_cli elevate3d)

@@ -1,7 +1,11 @@
 add_library(elevate3d_io STATIC
   mesh_io.cpp
+  gltf_read.cpp
+  gltf_write.cpp
+  obj_io.cpp
+  ply_read.cpp
 )
 target_link_libraries(elevate3d_io
   PUBLIC elevate3d_core
-  PRIVATE TinyGLTF::TinyGLTF tinyobjloader::tinyobjloader Open3D::Open3D
+  PRIVATE TinyGLTF::TinyGLTF tinyobjloader::tinyobjloader
           opencv_core opencv_imgproc opencv_imgcodecs spdlog::spdlog nlohmann_json::nlohmann_json)

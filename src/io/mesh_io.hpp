@@ -1,26 +1,61 @@
 #pragma once
 // Reading and writing textured meshes.
 //
-// Readers (all return a mesh that passed sanitize_mesh(), in the file's own frame and units):
+// Readers (all return a mesh that passed sanitize_mesh(), in the file's own frame and units, with
+// at least one material; UVs in the glTF convention of core/mesh.hpp):
 //   .gltf / .glb  glTF 2.0 via tinygltf: every triangle primitive of every node of the default
-//                 scene (or of scene 0, or of all root nodes), node transforms applied (normals by
-//                 the inverse transpose), strips and fans triangulated, points and lines skipped
-//                 with a warning; base-colour texture with its sampler's wrap modes, base-colour
-//                 factor, COLOR_0 vertex colours. Images are decoded with OpenCV.
-//   .obj          OBJ + MTL via tinyobjloader: separate v/vt/vn indices, several materials with
-//                 map_Kd (paths relative to the MTL), faces without UVs. A missing texture file is
-//                 a warning: the material falls back to its flat Kd colour.
-//   .ply          via Open3D: vertex colours, optional per-corner UVs.
+//                 scene (or of scene 0, or of all root nodes), each node instance read again
+//                 (CesiumMilkTruck: 2,856 distinct triangles, 3,624 in its scene, since the wheel
+//                 mesh is instanced twice); node transforms (matrix or TRS) composed down the
+//                 hierarchy, normals by the inverse transpose and renormalized, winding flipped
+//                 under a negative determinant; strips and fans triangulated, points and lines
+//                 skipped with a warning; float or (KHR_mesh_quantization) integer attributes,
+//                 normalized integer UVs and colours, byteStride, sparse accessors, all checked
+//                 against their buffers. Positions are the glTF vertices (not welded), uv_faces and
+//                 normal_faces equal faces; primitives without NORMAL get flat normals when others
+//                 have normals (a file without any has none), without UVs get (0, 0) when others
+//                 have UVs. Materials are the file's, in its order (a white "default" is appended
+//                 for primitives without one); base-colour texture (decoded with
+//                 e3d::decode_image, shared between materials that use the same image) with its
+//                 sampler's wrap modes and KHR_texture_transform applied to the UVs, base-colour
+//                 factor, COLOR_0 (RGB kept, alpha dropped). A missing external image is a warning
+//                 (flat colour); an undecodable one an InputError. Draco/meshopt-compressed files
+//                 are refused (InputError).
+//   .obj          OBJ + MTL via tinyobjloader: separate v/vt/vn indices kept, polygons
+//                 triangulated, several materials with map_Kd (paths relative to the MTL that
+//                 names them; `-clamp on` gives kClamp), Kd × map_Kd (factor 1 where the MTL gives
+//                 no Kd), alpha from d / Tr (a dissolve of 0 is read as opaque, with a warning),
+//                 normals normalized, vertex colours when every vertex has them. Faces without vt
+//                 among faces with vt get one extra UV (0, 0), faces without vn flat normals, both
+//                 with a warning; faces without a material a white "default" one. A missing MTL or
+//                 texture file is a warning: the material falls back to its flat Kd colour.
+//   .ply          ASCII or binary PLY (own reader; Open3D 0.16's crashes on hostile files and
+//                 drops UVs): positions, normals, vertex colours, UVs per vertex (s/t, u/v,
+//                 texture_u/texture_v) or per corner (face list `texcoord`), the texture named by
+//                 `comment TextureFile`. PLY's v is upward, like OBJ's, and flipped on read.
 // Every reader throws IoError when the file cannot be opened and InputError (naming the file and
-// the problem) for malformed, truncated or unsupported content, including a texture that exists
-// but is not an image.
+// the problem) for malformed, truncated, hostile (counts larger than the file can hold, more than
+// 2^25 triangles once instanced) or unsupported content, including a texture that exists but is
+// not an image. Warnings go to spdlog and, when given, to the ReadReport.
 //
-// Writers write to temporary names and rename at the end (no half-written outputs):
-//   .glb          one mesh, one primitive per material, embedded PNG base-colour textures (sRGB
-//                 by glTF's definition of baseColorTexture), samplers with the wrap modes.
-//   .obj          OBJ + `<stem>.mtl` + one PNG per textured material beside it.
-// A mesh written and read back has the same positions, faces, UVs, normals, materials and texels
-// (up to 8-bit quantization of textures that were not 8-bit).
+// Writers write to temporary names and rename at the end (no half-written outputs); both throw
+// InputError for a mesh without faces or with out-of-range indices, IoError when the directory
+// does not exist or the file system refuses:
+//   .glb          one mesh, one primitive per material that has faces (faces keep their order
+//                 within a material, so a mesh read back has its faces grouped by material),
+//                 one glTF vertex per distinct (position, uv, normal) corner, POSITION (with
+//                 min/max), NORMAL, TEXCOORD_0, COLOR_0, UNSIGNED_INT indices; every material
+//                 (unused ones too) with baseColorFactor, metallicFactor 0, alphaMode BLEND when
+//                 the factor or texture has alpha < 1; embedded 8-bit PNG base-colour textures
+//                 (sRGB by glTF's definition of baseColorTexture), one per distinct Image;
+//                 samplers with the wrap modes.
+//   .obj          OBJ + `<stem>.mtl` + one PNG per distinct texture beside it (`<stem>_texture.png`,
+//                 or `<stem>_texture_<k>.png` when there are several; spaces in the stem become
+//                 '_'), written PNGs first and the OBJ last. Material names lose whitespace and are
+//                 made unique; `-clamp on` when both wrap modes are kClamp (OBJ has no mirror).
+// A mesh written and read back has the same faces, per-corner positions, UVs, normals and
+// colours, materials (names, factors, wrap modes where the format has them) and texels (up to
+// 8-bit quantization of textures that were not 8-bit).
 
 #include <filesystem>
 #include <string>

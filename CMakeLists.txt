@@ -34,6 +34,11 @@ find_package(Threads REQUIRED)
 # Compile options shared by every target of the project (not by third-party code).
 add_library(elevate3d_options INTERFACE)
 target_compile_options(elevate3d_options INTERFACE -Wall -Wextra -Wpedantic)
+# g++ 12 at -O3 reports false -Wrestrict positives inside libstdc++'s std::string operator+
+# (GCC bug 105329); they are not in our code, so that one warning is not made an error.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(elevate3d_options INTERFACE -Wno-restrict)
+endif()
 if(ELEVATE3D_WERROR)
   target_compile_options(elevate3d_options INTERFACE -Werror)
 endif()

@@ -41,6 +41,23 @@ MeshStats compute_stats(const Mesh& mesh) {
     }
   }
 
+  // Topology over welded positions: formats such as glTF split vertices at UV seams, which must
+  // not count as open edges. Positions are welded only when bit-identical.
+  std::vector<int> weld(mesh.positions.size());
+  {
+    struct Hash {
+      std::size_t operator()(const Eigen::Vector3f& p) const {
+        std::size_t h = 0;
+        for (int k = 0; k < 3; ++k) h = h * 0x9E3779B97F4A7C15ull + std::hash<float>{}(p[k]);
+        return h;
+      }
+    };
+    std::unordered_map<Eigen::Vector3f, int, Hash> first;
+    first.reserve(mesh.positions.size());
+    for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
+      weld[i] = first.emplace(mesh.positions[i], static_cast<int>(i)).first->second;
+    }
+  }
   std::unordered_map<std::uint64_t, int> edge_use;
   edge_use.reserve(mesh.faces.size() * 3);
   std::vector<char> used(mesh.positions.size(), 0);
@@ -48,13 +65,15 @@ MeshStats compute_stats(const Mesh& mesh) {
   std::iota(parent.begin(), parent.end(), 0);
   for (const auto& t : mesh.faces) {
     for (int k = 0; k < 3; ++k) {
-      const auto a = static_cast<std::uint32_t>(t[k]);
-      const auto b = static_cast<std::uint32_t>(t[(k + 1) % 3]);
+      used[static_cast<std::size_t>(t[k])] = 1;
+      const int wa = weld[static_cast<std::size_t>(t[k])];
+      const int wb = weld[static_cast<std::size_t>(t[(k + 1) % 3])];
+      const auto a = static_cast<std::uint32_t>(wa);
+      const auto b = static_cast<std::uint32_t>(wb);
       const std::uint64_t key = (static_cast<std::uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
       ++edge_use[key];
-      used[a] = 1;
-      const int ra = find_root(parent, t[k]);
-      const int rb = find_root(parent, t[(k + 1) % 3]);
+      const int ra = find_root(parent, wa);
+      const int rb = find_root(parent, wb);
       if (ra != rb) parent[static_cast<std::size_t>(ra)] = rb;
     }
   }
@@ -62,10 +81,15 @@ MeshStats compute_stats(const Mesh& mesh) {
     if (count == 1) ++s.boundary_edges;
     if (count > 2) ++s.non_manifold_edges;
   }
+  std::vector<char> is_root(mesh.positions.size(), 0);
   for (std::size_t i = 0; i < used.size(); ++i) {
     if (!used[i]) {
       ++s.unreferenced_vertices;
-    } else if (find_root(parent, static_cast<int>(i)) == static_cast<int>(i)) {
+      continue;
+    }
+    const auto root = static_cast<std::size_t>(find_root(parent, weld[i]));
+    if (!is_root[root]) {
+      is_root[root] = 1;
       ++s.connected_components;
     }
   }

@@ -26,7 +26,7 @@ struct MeshStats {
   std::size_t boundary_edges = 0;      // edges used by one face
   std::size_t non_manifold_edges = 0;  // edges used by more than two faces
   std::size_t unreferenced_vertices = 0;
-  std::size_t connected_components = 0;  // over shared position indices
+  std::size_t connected_components = 0;  // over positions welded when bit-identical
   std::vector<std::size_t> faces_per_material;
   std::vector<std::string> problems;  // human-readable, one line each
 };

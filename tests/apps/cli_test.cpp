@@ -23,14 +23,16 @@ namespace fs = std::filesystem;
 const fs::path kSpot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
 const fs::path kBox = fs::path(E3D_TEST_DATA_DIR) / "BoxTextured" / "BoxTextured.glb";
 
-struct Run {
+struct CliRun {
   int code = -1;
   std::string out;  // stdout and stderr together
 };
 
-Run run(const std::string& args) {
-  const std::string cmd = std::string(E3D_CLI) + " " + args + " 2>&1";
-  Run r;
+// Captures stdout and stderr together, or stdout alone (stderr discarded) when asked.
+CliRun run(const std::string& args, bool stdout_only = false) {
+  const std::string cmd =
+      std::string(E3D_CLI) + " " + args + (stdout_only ? " 2>/dev/null" : " 2>&1");
+  CliRun r;
   FILE* pipe = ::popen(cmd.c_str(), "r");
   if (pipe == nullptr) return r;
   std::array<char, 4096> buf{};
@@ -63,11 +65,11 @@ class Cli : public ::testing::Test {
 };
 
 TEST_F(Cli, VersionAndHelpSucceed) {
-  const Run v = run("--version");
+  const CliRun v = run("--version");
   EXPECT_EQ(v.code, 0);
   EXPECT_NE(v.out.find("elevate3d"), std::string::npos);
   for (const char* sub : {"info", "render", "degrade"}) {
-    const Run h = run(std::string(sub) + " --help");
+    const CliRun h = run(std::string(sub) + " --help");
     EXPECT_EQ(h.code, 0) << sub;
     EXPECT_NE(h.out.find("--"), std::string::npos) << sub;
   }
@@ -83,34 +85,34 @@ TEST_F(Cli, UsageErrorsExitWithOne) {
 }
 
 TEST_F(Cli, InfoReportsCountsAsJson) {
-  const Run r = run("-q info --json " + q(kSpot));
+  const CliRun r = run("info --json " + q(kSpot), true);
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["faces"].get<int>(), 5856);
   EXPECT_EQ(j["materials"].size(), 1u);
   EXPECT_EQ(j["materials"][0]["texture"]["width"].get<int>(), 1024);
-  const Run box = run("info " + q(kBox));
+  const CliRun box = run("info " + q(kBox));
   ASSERT_EQ(box.code, 0) << box.out;
   EXPECT_NE(box.out.find("UVs outside [0, 1]"), std::string::npos) << box.out;
 }
 
 TEST_F(Cli, MissingAndBrokenInputsExitWithOneAndNameTheFile) {
-  const Run missing = run("info " + q(dir_ / "nope.glb"));
+  const CliRun missing = run("info " + q(dir_ / "nope.glb"));
   EXPECT_EQ(missing.code, 1);
   EXPECT_NE(missing.out.find("nope.glb"), std::string::npos) << missing.out;
   const fs::path junk = dir_ / "junk.glb";
   { std::ofstream(junk) << "glTF but not really"; }
-  const Run bad = run("render " + q(junk) + " -o " + q(dir_ / "r"));
+  const CliRun bad = run("render " + q(junk) + " -o " + q(dir_ / "r"));
   EXPECT_EQ(bad.code, 1) << bad.out;
   EXPECT_NE(bad.out.find("junk.glb"), std::string::npos) << bad.out;
   EXPECT_FALSE(fs::exists(dir_ / "r"));
-  const Run ext = run("info " + q(dir_ / "model.xyz"));
+  const CliRun ext = run("info " + q(dir_ / "model.xyz"));
   EXPECT_EQ(ext.code, 1);
 }
 
 TEST_F(Cli, RenderWritesEveryLayerAndAContactSheet) {
   const fs::path out = dir_ / "render";
-  const Run r = run("-q render " + q(kSpot) + " -o " + q(out) + " --views '0,0;90,30' -r 64");
+  const CliRun r = run("-q render " + q(kSpot) + " -o " + q(out) + " --views '0,0;90,30' -r 64");
   ASSERT_EQ(r.code, 0) << r.out;
   for (const char* layer : {"color.png", "normal.png", "depth.png", "depth.exr", "foreground.png",
                             "cosine.png"}) {
@@ -135,13 +137,13 @@ TEST_F(Cli, DegradeKeepsAFifthOfTheFacesAndNeverOverwritesItsInput) {
   const fs::path copy = dir_ / "box.glb";
   fs::copy_file(kBox, copy);
   const auto size_before = fs::file_size(copy);
-  const Run same = run("degrade " + q(copy) + " -o " + q(copy));
+  const CliRun same = run("degrade " + q(copy) + " -o " + q(copy));
   EXPECT_EQ(same.code, 1);
   EXPECT_NE(same.out.find("input"), std::string::npos) << same.out;
   EXPECT_EQ(fs::file_size(copy), size_before);
 
   const fs::path out = dir_ / "spot_lq.glb";
-  const Run r = run("degrade " + q(kSpot) + " -o " + q(out) + " --faces 0.2 --blur 8");
+  const CliRun r = run("degrade " + q(kSpot) + " -o " + q(out) + " --faces 0.2 --blur 8");
   ASSERT_EQ(r.code, 0) << r.out;
   const Mesh lq = read_mesh(out);
   EXPECT_NEAR(static_cast<double>(lq.faces.size()), 0.2 * 5856, 0.05 * 0.2 * 5856);
@@ -156,7 +158,7 @@ TEST_F(Cli, DegradeKeepsAFifthOfTheFacesAndNeverOverwritesItsInput) {
 }
 
 TEST_F(Cli, OutputIntoAMissingDirectoryFailsCleanly) {
-  const Run r = run("degrade " + q(kBox) + " -o " + q(dir_ / "no" / "such" / "out.glb"));
+  const CliRun r = run("degrade " + q(kBox) + " -o " + q(dir_ / "no" / "such" / "out.glb"));
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_FALSE(fs::exists(dir_ / "no"));
 }

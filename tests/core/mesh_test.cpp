@@ -120,3 +120,30 @@ TEST(Primitives, CubeAndQuadFacesPointAlongTheirNormals) {
 
 }  // namespace
 }  // namespace e3d
+
+#include "core/mesh_stats.hpp"
+
+namespace e3d {
+namespace {
+
+TEST(MeshStats, SeamSplitVerticesDoNotOpenTheSurface) {
+  // A cube stored with 4 vertices per side (as glTF stores UV seams) is still closed.
+  const Mesh cube = make_cube(1.0f);
+  const MeshStats s = compute_stats(cube);
+  EXPECT_EQ(s.vertices, 24u);
+  EXPECT_EQ(s.boundary_edges, 0u);
+  EXPECT_EQ(s.non_manifold_edges, 0u);
+  EXPECT_EQ(s.connected_components, 1u);
+  EXPECT_NEAR(s.surface_area, 6.0, 1e-9);
+  const MeshStats q = compute_stats(make_quad(0.5f, 2));
+  EXPECT_EQ(q.boundary_edges, 8u);
+  EXPECT_EQ(q.problems.size(), 1u);  // the open boundary
+  Mesh no_uv = make_icosphere(1);
+  no_uv.positions.push_back({2, 2, 2});
+  const MeshStats n = compute_stats(no_uv);
+  EXPECT_EQ(n.unreferenced_vertices, 1u);
+  EXPECT_EQ(n.problems.size(), 2u);  // no UVs, one unused vertex
+}
+
+}  // namespace
+}  // namespace e3d

@@ -7,9 +7,9 @@
 #include <tuple>
 #include <utility>
 
+#include <spdlog/spdlog.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
-#include <spdlog/spdlog.h>
 
 #include "core/error.hpp"
 #include "geometry/simplify.hpp"
@@ -22,9 +22,12 @@ namespace {
 // borderInterpolate keeps wrapping or reflecting when the pad is wider than the image.
 int border_of(WrapMode mode) {
   switch (mode) {
-    case WrapMode::kRepeat: return cv::BORDER_WRAP;
-    case WrapMode::kMirror: return cv::BORDER_REFLECT;  // edge texel repeated: glTF mirror
-    case WrapMode::kClamp: return cv::BORDER_REPLICATE;
+    case WrapMode::kRepeat:
+      return cv::BORDER_WRAP;
+    case WrapMode::kMirror:
+      return cv::BORDER_REFLECT;  // edge texel repeated: glTF mirror
+    case WrapMode::kClamp:
+      return cv::BORDER_REPLICATE;
   }
   return cv::BORDER_REPLICATE;
 }
@@ -49,7 +52,9 @@ Image blur_texture(const Image& texture, double sigma, WrapMode wrap_u, WrapMode
   const int type = CV_32FC(texture.channels());
   // GaussianBlur has no BORDER_WRAP, and one border mode for both axes: pad each axis by r with
   // its own mode (x first, then y over the padded rows, so the corners are wrapped on both axes),
-  // filter, and keep the centre, which only ever reads padded texels.
+  // then filter the centre as an ROI of the padded image. OpenCV filters read an ROI's
+  // neighbourhood from the parent matrix (BORDER_ISOLATED is not set), so the kernel only ever
+  // sees padded texels and the result lands straight in the output image.
   // NOLINTNEXTLINE: OpenCV takes a non-const pointer for a header; the source is only read.
   const cv::Mat src(h, w, type, const_cast<float*>(texture.data().data()));
   cv::Mat padded_x;
@@ -59,14 +64,10 @@ Image blur_texture(const Image& texture, double sigma, WrapMode wrap_u, WrapMode
   padded_x.release();
 
   const cv::Mat kernel = cv::getGaussianKernel(2 * r + 1, sigma, CV_32F);
-  cv::Mat filtered;
-  cv::sepFilter2D(padded, filtered, CV_32F, kernel, kernel, cv::Point(-1, -1), 0.0,
-                  cv::BORDER_CONSTANT);
-  padded.release();
-
   Image out(h, w, texture.channels());
   cv::Mat dst(h, w, type, out.data().data());
-  filtered(cv::Rect(r, r, w, h)).copyTo(dst);
+  cv::sepFilter2D(padded(cv::Rect(r, r, w, h)), dst, CV_32F, kernel, kernel, cv::Point(-1, -1), 0.0,
+                  cv::BORDER_REPLICATE);
   return out;
 }
 
@@ -79,8 +80,8 @@ Mesh degrade(const Mesh& mesh, const DegradeOptions& options, DegradeReport* rep
   check_sigma(options.blur_sigma, "degrade");
 
   SimplifyReport simplified;
-  Mesh out = simplify_mesh(mesh, SimplifyOptions{.face_fraction = options.face_fraction},
-                           &simplified);
+  Mesh out =
+      simplify_mesh(mesh, SimplifyOptions{.face_fraction = options.face_fraction}, &simplified);
 
   std::size_t blurred = 0;
   if (options.blur_sigma > 0.0) {
@@ -102,9 +103,9 @@ Mesh degrade(const Mesh& mesh, const DegradeOptions& options, DegradeReport* rep
     }
   }
 
-  spdlog::info("degrade: {} -> {} faces (error {:.4g}), {} texture(s) blurred with sigma {}",
-               simplified.faces_before, simplified.faces_after, simplified.error, blurred,
-               options.blur_sigma);
+  spdlog::debug("degrade: {} -> {} faces (error {:.4g}), {} texture(s) blurred with sigma {}",
+                simplified.faces_before, simplified.faces_after, simplified.error, blurred,
+                options.blur_sigma);
   if (report != nullptr) {
     report->faces_before = simplified.faces_before;
     report->faces_after = simplified.faces_after;

@@ -1,1 +1,3 @@
-# tests for src/geometry: see tests/CMakeLists.txt for e3d_add_test
+e3d_add_test(test_geometry
+  SOURCES simplify_test.cpp uv_refit_test.cpp
+  LIBS elevate3d_geometry)

@@ -2,8 +2,9 @@
 // Texture lookup shared by the renderer and the bakers.
 //
 // Conventions (DESIGN.md section 2, Mesh in core/mesh.hpp): UVs are glTF's, u to the right and v
-// DOWN, (0, 0) the top-left corner of texel (0, 0) = row 0 of the Image; texel (x, y) has its centre
-// at ((x + 0.5)/W, (y + 0.5)/H). Texels are returned as stored (no sRGB decoding, no clamping).
+// DOWN, (0, 0) the top-left corner of texel (0, 0) = row 0 of the Image; texel (x, y) has its
+// centre at ((x + 0.5)/W, (y + 0.5)/H). Texels are returned as stored (no sRGB decoding, no
+// clamping).
 
 #include <Eigen/Core>
 
@@ -29,5 +30,10 @@ int wrap_texel(int i, int size, WrapMode mode);
 // is not empty (empty: returns (1, 1, 1, 1), the neutral multiplier).
 Eigen::Vector4f sample_bilinear(const Image& texture, const Eigen::Vector2f& uv, WrapMode wrap_u,
                                 WrapMode wrap_v);
+
+// The same lookup at (u, v), written to rgba[0..3]: the form for inner loops (the renderer's
+// shading), free of vector temporaries.
+void sample_bilinear(const Image& texture, float u, float v, WrapMode wrap_u, WrapMode wrap_v,
+                     float rgba[4]);
 
 }  // namespace e3d

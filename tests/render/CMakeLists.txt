@@ -1,1 +1,3 @@
-# tests for src/render: see tests/CMakeLists.txt for e3d_add_test
+e3d_add_test(test_render
+  SOURCES gbuffer_test.cpp texture_sample_test.cpp
+  LIBS elevate3d_render)

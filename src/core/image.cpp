@@ -1,7 +1,10 @@
 #include "core/image.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <new>
+#include <sys/mman.h>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -9,6 +12,35 @@
 #include "core/error.hpp"
 
 namespace e3d {
+
+namespace detail {
+
+namespace {
+
+constexpr std::size_t kHugePage = std::size_t{2} << 20;
+constexpr std::size_t kHugeThreshold = std::size_t{2} << 20;
+
+}  // namespace
+
+void* allocate_pixels(std::size_t bytes) {
+  if (bytes < kHugeThreshold) return ::operator new(bytes);
+  const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  void* p = std::aligned_alloc(kHugePage, rounded);
+  if (p == nullptr) throw std::bad_alloc();
+  // Advice only: where transparent huge pages are off this is a no-op.
+  ::madvise(p, rounded, MADV_HUGEPAGE);
+  return p;
+}
+
+void free_pixels(void* p, std::size_t bytes) noexcept {
+  if (bytes < kHugeThreshold) {
+    ::operator delete(p);
+  } else {
+    std::free(p);
+  }
+}
+
+}  // namespace detail
 
 Image::Image(int height, int width, int channels, float fill) {
   if (height <= 0 || width <= 0) {

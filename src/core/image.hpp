@@ -16,6 +16,28 @@ class Mat;
 
 namespace e3d {
 
+namespace detail {
+
+// Raw storage for pixel buffers. Buffers of 2 MiB and more are 2 MiB-aligned and advised for
+// transparent huge pages: a fresh 2048² G-buffer is ~270 MiB, and touching it in 4 KiB pages
+// costs more than rendering into it on these VMs (bench/RESULTS.md). Smaller buffers come
+// from operator new. Throws std::bad_alloc.
+void* allocate_pixels(std::size_t bytes);
+void free_pixels(void* p, std::size_t bytes) noexcept;
+
+template <typename T>
+struct PixelAllocator {
+  using value_type = T;
+  PixelAllocator() = default;
+  template <typename U>
+  PixelAllocator(const PixelAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return static_cast<T*>(allocate_pixels(n * sizeof(T))); }
+  void deallocate(T* p, std::size_t n) noexcept { free_pixels(p, n * sizeof(T)); }
+  friend bool operator==(const PixelAllocator&, const PixelAllocator&) { return true; }
+};
+
+}  // namespace detail
+
 class Image {
  public:
   Image() = default;
@@ -57,7 +79,7 @@ class Image {
   int height_ = 0;
   int width_ = 0;
   int channels_ = 0;
-  std::vector<float> pixels_;
+  std::vector<float, detail::PixelAllocator<float>> pixels_;
 };
 
 // Copies an Image into a new cv::Mat of type CV_32FC(C), channels kept in RGB(A) order.

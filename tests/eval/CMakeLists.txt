@@ -6,3 +6,8 @@ e3d_add_test(test_eval
 e3d_add_test(test_eval_spot
   SOURCES degrade_spot_test.cpp
   LIBS elevate3d_eval elevate3d_io elevate3d_render)
+
+# PSNR, SSIM, BRISQUE, RAPSD: synthetic fixtures plus the repo's own textures.
+e3d_add_test(test_image_metrics
+  SOURCES image_metrics_test.cpp
+  LIBS elevate3d_eval opencv_core opencv_imgproc opencv_imgcodecs)

@@ -57,6 +57,8 @@ add_subdirectory(src/render)
 add_subdirectory(src/geometry)
 add_subdirectory(src/eval)
 add_subdirectory(src/views)
+add_subdirectory(src/models)
+add_subdirectory(src/diffusion)
 add_subdirectory(apps)
 
 if(ELEVATE3D_BUILD_TESTS)

@@ -14,6 +14,7 @@ using Command = std::function<void()>;
 Command add_info(CLI::App& app);
 Command add_render(CLI::App& app);
 Command add_degrade(CLI::App& app);
+Command add_enhance(CLI::App& app);
 
 // Refuses an output path that names the input file (inputs are never overwritten).
 void refuse_overwriting_input(const std::string& input, const std::string& output);

@@ -52,6 +52,7 @@ int main(int argc, char** argv) {
       e3d::cli::add_render);
   add("degrade", "Make a low-quality copy: simplify (UV seams kept) and blur the textures",
       e3d::cli::add_degrade);
+  add("enhance", "Refine a 2D image with HFS-SDEdit, SDEdit or NC-SDEdit", e3d::cli::add_enhance);
 
   try {
     app.parse(argc, argv);

@@ -2,3 +2,7 @@
 e3d_add_test(test_cli SOURCES cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_cli elevate3d)
+# `elevate3d enhance` end to end, at 32×32 and a few steps.
+e3d_add_test(test_enhance_cli SOURCES enhance_cli_test.cpp LIBS elevate3d_core)
+target_compile_definitions(test_enhance_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_enhance_cli elevate3d)

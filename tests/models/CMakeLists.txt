@@ -1,3 +1,9 @@
 e3d_add_test(test_models
   SOURCES latent_test.cpp pixel_codec_test.cpp
   LIBS elevate3d_models)
+e3d_add_test(test_patch_prior
+  SOURCES patch_prior_test.cpp
+  LIBS elevate3d_models OpenMP::OpenMP_CXX)
+e3d_add_test(test_registry
+  SOURCES registry_test.cpp
+  LIBS elevate3d_backends)

@@ -1,0 +1,181 @@
+// `elevate3d enhance`: HFS-SDEdit (or SDEdit / NC-SDEdit) refinement of one 2D image with a model
+// backend — for now the built-in weight-free patch-prior model (models/registry.hpp).
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <spdlog/spdlog.h>
+
+#include "apps/commands.hpp"
+#include "core/error.hpp"
+#include "core/image_io.hpp"
+#include "diffusion/sampler.hpp"
+#include "diffusion/schedule.hpp"
+#include "models/registry.hpp"
+
+namespace e3d::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct EnhanceArgs {
+  std::string input;
+  std::string output;
+  std::string mask;
+  std::string method = "hfs";
+  std::optional<double> strength;
+  std::optional<double> sigma;
+  std::optional<int> swap_until;
+  std::string exemplars;
+  bool no_self_exemplars = false;
+  std::uint64_t seed = 0;
+  std::optional<int> steps;
+  std::string save_steps;
+  int downsample = 1;
+};
+
+bool is_image_file(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".exr" || ext == ".tif" ||
+         ext == ".tiff" || ext == ".bmp" || ext == ".webp";
+}
+
+std::vector<Image> read_exemplar_folder(const std::string& dir) {
+  if (!fs::is_directory(dir)) {
+    throw InputError("--exemplars '" + dir + "' is not a folder; give a folder of images");
+  }
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.is_regular_file() && is_image_file(e.path())) files.push_back(e.path());
+  }
+  if (files.empty()) {
+    throw InputError("--exemplars '" + dir + "' holds no image (.png, .jpg, .exr, .tif, ...)");
+  }
+  std::sort(files.begin(), files.end());
+  std::vector<Image> images;
+  for (const fs::path& f : files) images.push_back(convert_channels(read_image(f), 3));
+  return images;
+}
+
+void run_enhance(const EnhanceArgs& args) {
+  refuse_overwriting_input(args.input, args.output);
+  // Option checks first, before any expensive work.
+  if (args.strength && !(*args.strength > 0.0 && *args.strength <= 1.0)) {
+    throw InputError("--strength must be in (0, 1] (got " + std::to_string(*args.strength) + ")");
+  }
+  if (args.sigma && !(*args.sigma > 0.0)) {
+    throw InputError("--sigma must be > 0 latent pixels (got " + std::to_string(*args.sigma) + ")");
+  }
+  if (args.steps && *args.steps < 1) {
+    throw InputError("--steps must be ≥ 1 (got " + std::to_string(*args.steps) + ")");
+  }
+  if (args.downsample < 1) throw InputError("--downsample must be ≥ 1");
+  const SamplingMethod method = parse_method(args.method);
+
+  const Image image = convert_channels(read_image(args.input), 3);
+  if (image.height() % args.downsample != 0 || image.width() % args.downsample != 0) {
+    throw InputError("input '" + args.input + "' (" + std::to_string(image.width()) + "×" +
+                     std::to_string(image.height()) + ") is not a multiple of --downsample " +
+                     std::to_string(args.downsample));
+  }
+  SamplerInput input;
+  input.image = image;
+  if (!args.mask.empty()) {
+    Image mask = convert_channels(read_image(args.mask), 1);
+    if (mask.height() != image.height() || mask.width() != image.width()) {
+      throw InputError("mask '" + args.mask + "' is " + std::to_string(mask.width()) + "×" +
+                       std::to_string(mask.height()) + ", the input " +
+                       std::to_string(image.width()) + "×" + std::to_string(image.height()) +
+                       "; give a mask of the input's size");
+    }
+    input.mask = std::move(mask);
+  }
+
+  BackendConfig config;
+  if (!args.exemplars.empty()) config.exemplars = read_exemplar_folder(args.exemplars);
+  if (!args.no_self_exemplars) config.self_exemplar_source = image;
+  config.working_downsample = args.downsample;
+  const Backend backend = make_backend("builtin", config);
+
+  SamplerOptions options = backend.defaults;
+  options.method = method;
+  options.seed = args.seed;
+  if (args.steps) options.steps = *args.steps;
+  if (args.strength) options.strength = *args.strength;
+  if (args.sigma) options.filter_sigma = *args.sigma;
+  if (args.swap_until) {
+    options.swap_until = *args.swap_until;
+  } else {
+    // The built-in defaults swap the first 12 of the 15 executed steps (registry.hpp); keep
+    // that 80% share of the executed steps for any --steps and --strength.
+    const int start = start_index(options.steps, options.strength);
+    const int executed = options.steps - start;
+    const int swaps = static_cast<int>(std::lround(0.8 * executed));
+    options.swap_until = options.steps - (start + swaps);
+  }
+
+  if (!args.save_steps.empty()) fs::create_directories(args.save_steps);
+  const int start = start_index(options.steps, options.strength);
+  spdlog::info("enhance {}: {}x{}, {} with the builtin patch prior, steps {} to {} of {}",
+               args.input, image.width(), image.height(), method_name(options.method), start + 1,
+               options.steps, options.steps);
+  const LatentCodec& codec = *backend.codec;
+  const std::string save_dir = args.save_steps;
+  const SampleResult result =
+      sample(codec, *backend.velocity, input, options, [&](const StepInfo& s) {
+        const bool swapped =
+            options.method != SamplingMethod::sdedit && s.steps - s.step > options.swap_until;
+        spdlog::info("step {}/{}  sigma {:.3f} -> {:.3f}{}", s.step + 1, s.steps, s.sigma,
+                     s.sigma_next, swapped ? "  (swap)" : "");
+        if (!save_dir.empty()) {
+          char name[32];
+          std::snprintf(name, sizeof name, "x0_step%02d.png", s.step);
+          write_image(fs::path(save_dir) / name, codec.decode(s.x0_estimate));
+        }
+        return true;
+      });
+  write_image(args.output, result.image);
+  spdlog::info("wrote {} ({} steps)", args.output, result.steps_run);
+}
+
+}  // namespace
+
+Command add_enhance(CLI::App& app) {
+  auto args = std::make_shared<EnhanceArgs>();
+  app.add_option("input", args->input, "Image to refine (PNG, JPEG, EXR)")->required();
+  app.add_option("-o,--output", args->output, "Output image (.png, .jpg, .exr)")->required();
+  app.add_option("--mask", args->mask,
+                 "Refinement mask of the input's size (white = refine, black = keep)");
+  app.add_option("--method", args->method, "hfs | sdedit | nc-sdedit")->capture_default_str();
+  app.add_option("--strength", args->strength, "img2img strength in (0, 1] (builtin default 0.5)");
+  app.add_option("--sigma", args->sigma,
+                 "Low-pass sigma in latent pixels at latent height 128 (default 4)");
+  app.add_option("--swap-until", args->swap_until,
+                 "t_stop: swap after step i while N - i > t_stop (default: the first 80% of the "
+                 "executed steps)");
+  app.add_option("--exemplars", args->exemplars,
+                 "Folder of exemplar images whose patches form the prior (added to the input's "
+                 "own downscales)");
+  app.add_flag("--no-self-exemplars", args->no_self_exemplars,
+               "Do not use the input's 1/2, 1/4, 1/8 downscales as exemplars");
+  app.add_option("--seed", args->seed, "Random seed")->capture_default_str();
+  app.add_option("--steps", args->steps, "Schedule steps N (default 30)");
+  app.add_option("--downsample", args->downsample,
+                 "Work at 1/k of the input resolution (input size must be a multiple)")
+      ->capture_default_str();
+  app.add_option("--save-steps", args->save_steps,
+                 "Folder to write the model's x0 estimate of every step into");
+  return [args] { run_enhance(*args); };
+}
+
+}  // namespace e3d::cli

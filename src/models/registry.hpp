@@ -1,0 +1,70 @@
+#pragma once
+// Backend registry (DESIGN.md section 8): a model backend — codec, velocity model, normal
+// predictor and the sampler defaults that suit it — created by name from a run config. The
+// sampler never names a backend; callers hold a Backend and pass its parts to sample().
+//
+// Names: "builtin" — no weights, CPU only:
+//   codec     PixelCodec (the image itself in [−1, 1]) at 1/working_downsample resolution;
+//   velocity  PatchPriorVelocity, the exact posterior mean of the empirical 7×7 patch
+//             distribution of the exemplars (see models/patch_prior.hpp; a real diffusion
+//             denoiser of a smoothed empirical prior, not a learned model and not a filter);
+//   normals   none yet (null; the geometry issue adds its stand-in);
+//   defaults  builtin_sampler_defaults() below.
+// The exemplars are the user's images plus, by default, self-exemplars of the image being
+// refined (its ½, ¼, ⅛ downscales, whose patches are sharper versions of its own structures).
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/image.hpp"
+#include "diffusion/sampler.hpp"
+#include "models/latent_codec.hpp"
+#include "models/normal_predictor.hpp"
+#include "models/patch_prior.hpp"
+#include "models/velocity_model.hpp"
+
+namespace e3d {
+
+// The built-in backend's patch options: PatchPriorOptions' defaults (p = 7, average aggregation,
+// fast search, N ≤ 16000, flips) with stride 2, which brings a 512×1024 sampler step to ~1–2 s on 2
+// cores (patch_prior.hpp).
+[[nodiscard]] PatchPriorOptions builtin_patch_defaults();
+
+// The built-in backend's sampler defaults, from the issue-3 prototype (a local prior cannot carry
+// structure through FLUX's near-pure start noise): N = 30, no time shift (μ = 0), strength 0.5,
+// HFS with the swap on for the first 12 executed steps. With strength 0.5 the run starts at
+// i = int(30 − 15) = 15, so the paper's t_stop = 18 (swap iff i < 12) would never swap; the swap
+// limit is therefore set relative to the start: t_stop = N − (start + 12) = 3 (steps 15 … 26).
+// Filter σ = 4 at latent height 128 (the same image fraction as the paper), blend until step 25.
+[[nodiscard]] SamplerOptions builtin_sampler_defaults();
+
+struct BackendConfig {
+  // Exemplar images, H×W×3 (1 or 4 channels are converted) in [0, 1], any size; cropped to a
+  // multiple of the working downsample before encoding.
+  std::vector<Image> exemplars;
+  // Usually the image being refined: its downscales by self_exemplar_factors become exemplars.
+  std::optional<Image> self_exemplar_source;
+  std::vector<int> self_exemplar_factors = {2, 4, 8};
+  PatchPriorOptions patch = builtin_patch_defaults();
+  // The pixel codec's working resolution = image size / working_downsample.
+  int working_downsample = 1;
+};
+
+struct Backend {
+  std::unique_ptr<LatentCodec> codec;
+  std::unique_ptr<VelocityModel> velocity;
+  std::unique_ptr<NormalPredictor> normals;  // may be null
+  SamplerOptions defaults;
+};
+
+// The registered names ("builtin").
+[[nodiscard]] std::vector<std::string> backend_names();
+
+// Creates the backend `name`. Throws InputError for an unknown name (listing the valid ones),
+// for a builtin config without any exemplar image or self-exemplar source, when no exemplar is
+// at least one patch large at the working resolution, or for bad options.
+[[nodiscard]] Backend make_backend(const std::string& name, const BackendConfig& config);
+
+}  // namespace e3d

@@ -6,3 +6,15 @@ add_executable(bench_render render.cpp)
 target_link_libraries(bench_render PRIVATE
   elevate3d_options elevate3d_render elevate3d_io embree Open3D::Open3D OpenMP::OpenMP_CXX)
 target_compile_definitions(bench_render PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
+# Regularized bilateral normal integration on rendered normal maps (geometry/bini.hpp).
+add_executable(bench_bini bini.cpp)
+target_link_libraries(bench_bini PRIVATE
+  elevate3d_options elevate3d_geometry elevate3d_render elevate3d_io OpenMP::OpenMP_CXX)
+target_compile_definitions(bench_bini PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
+# The paper's 2D enhancement protocol on photographs (issue 3): SDEdit / NC / HFS with the builtin
+# backend. Photos: bench/fetch-skimage-photos.
+add_executable(bench_enhance2d enhance2d.cpp)
+target_link_libraries(bench_enhance2d PRIVATE
+  elevate3d_options elevate3d_backends elevate3d_eval elevate3d_core opencv_core opencv_imgproc)

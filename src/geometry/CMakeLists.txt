@@ -6,3 +6,17 @@ add_library(elevate3d_geometry STATIC
 target_link_libraries(elevate3d_geometry
   PUBLIC elevate3d_core
   PRIVATE meshoptimizer::meshoptimizer spdlog::spdlog Open3D::Open3D)
+# Normal-map processing and unprojection of the geometry refinement (DESIGN.md section 6):
+# OpenCV for the FFT of the L0 smoother and the distance transform of its background fill.
+target_sources(elevate3d_geometry PRIVATE
+  l0_smoothing.cpp
+  normal_blend.cpp
+  reliability_filter.cpp
+  unproject.cpp
+)
+target_link_libraries(elevate3d_geometry PRIVATE opencv_core opencv_imgproc)
+# Regularized bilateral normal integration (DESIGN.md section 6): OpenMP for the matrix-free CG.
+target_sources(elevate3d_geometry PRIVATE
+  bini.cpp
+)
+target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)

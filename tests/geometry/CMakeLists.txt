@@ -1,3 +1,10 @@
 e3d_add_test(test_geometry
   SOURCES simplify_test.cpp uv_refit_test.cpp
   LIBS elevate3d_geometry)
+e3d_add_test(test_geometry_normals
+  SOURCES l0_smoothing_test.cpp normal_blend_test.cpp reliability_filter_test.cpp
+  unproject_test.cpp
+  LIBS elevate3d_geometry elevate3d_render)
+e3d_add_test(test_bini
+  SOURCES bini_test.cpp
+  LIBS elevate3d_geometry elevate3d_render)

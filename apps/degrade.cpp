@@ -30,11 +30,11 @@ void run_degrade(const DegradeArgs& args) {
   DegradeReport report;
   const Mesh degraded = degrade(mesh, args.options, &report);
   write_mesh(args.output, degraded);
-  spdlog::info("faces {} -> {} ({:.1f}%), {} texture(s) blurred with sigma {} texels; wrote {}",
-               report.faces_before, report.faces_after,
-               100.0 * static_cast<double>(report.faces_after) /
-                   static_cast<double>(report.faces_before),
-               report.textures_blurred, args.options.blur_sigma, args.output);
+  spdlog::info(
+      "faces {} -> {} ({:.1f}%), {} texture(s) blurred with sigma {} texels; wrote {}",
+      report.faces_before, report.faces_after,
+      100.0 * static_cast<double>(report.faces_after) / static_cast<double>(report.faces_before),
+      report.textures_blurred, args.options.blur_sigma, args.output);
 }
 
 }  // namespace

@@ -2,8 +2,8 @@
 #include <iostream>
 #include <string>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/fmt/fmt.h>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
 #include "core/mesh_stats.hpp"
@@ -64,14 +64,15 @@ void print_text(const std::string& input, const Mesh& mesh, const MeshStats& s,
   std::cout << fmt::format("{}\n", input);
   std::cout << fmt::format("  vertices {}  faces {}  uvs {}  normals {}  vertex colours {}\n",
                            s.vertices, s.faces, s.uvs, s.normals, s.vertex_colors ? "yes" : "no");
-  std::cout << fmt::format("  bounds   min ({:.4g}, {:.4g}, {:.4g})  max ({:.4g}, {:.4g}, {:.4g})"
-                           "  diagonal {:.4g}\n",
-                           s.bounds.min.x(), s.bounds.min.y(), s.bounds.min.z(), s.bounds.max.x(),
-                           s.bounds.max.y(), s.bounds.max.z(), s.bounds.diagonal());
-  std::cout << fmt::format("  surface area {:.4g}  components {}  boundary edges {}"
-                           "  non-manifold edges {}\n",
-                           s.surface_area, s.connected_components, s.boundary_edges,
-                           s.non_manifold_edges);
+  std::cout << fmt::format(
+      "  bounds   min ({:.4g}, {:.4g}, {:.4g})  max ({:.4g}, {:.4g}, {:.4g})"
+      "  diagonal {:.4g}\n",
+      s.bounds.min.x(), s.bounds.min.y(), s.bounds.min.z(), s.bounds.max.x(), s.bounds.max.y(),
+      s.bounds.max.z(), s.bounds.diagonal());
+  std::cout << fmt::format(
+      "  surface area {:.4g}  components {}  boundary edges {}"
+      "  non-manifold edges {}\n",
+      s.surface_area, s.connected_components, s.boundary_edges, s.non_manifold_edges);
   if (s.uvs > 0) {
     std::cout << fmt::format("  UV range u [{:.4g}, {:.4g}]  v [{:.4g}, {:.4g}]\n", s.uv_min.x(),
                              s.uv_max.x(), s.uv_min.y(), s.uv_max.y());
@@ -91,8 +92,8 @@ void print_text(const std::string& input, const Mesh& mesh, const MeshStats& s,
         to_string(mat.wrap_v), tex);
   }
   const std::size_t n_problems = report.warnings.size() + s.problems.size();
-  std::cout << fmt::format("  problems {}\n", n_problems == 0 ? std::string("none")
-                                                              : std::to_string(n_problems));
+  std::cout << fmt::format("  problems {}\n",
+                           n_problems == 0 ? std::string("none") : std::to_string(n_problems));
   for (const auto& w : report.warnings) std::cout << "    - " << w << "\n";
   for (const auto& p : s.problems) std::cout << "    - " << p << "\n";
 }
@@ -101,8 +102,8 @@ void print_text(const std::string& input, const Mesh& mesh, const MeshStats& s,
 
 Command add_info(CLI::App& app) {
   auto args = std::make_shared<InfoArgs>();
-  app.add_option("input", args->input, std::string("Model file (") +
-                                           supported_mesh_extensions() + ")")
+  app.add_option("input", args->input,
+                 std::string("Model file (") + supported_mesh_extensions() + ")")
       ->required();
   app.add_flag("--json", args->json, "Print the summary as JSON on stdout");
   return [args] {

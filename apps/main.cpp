@@ -6,9 +6,9 @@
 #include <map>
 #include <string>
 
-#include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
 
 #include "apps/commands.hpp"
 #include "core/atomic_write.hpp"

@@ -2,9 +2,9 @@
 #include <fstream>
 #include <string>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
 #include "core/atomic_write.hpp"
@@ -43,9 +43,8 @@ Image face_id_image(const GBuffer& g) {
 }
 
 nlohmann::json camera_json(const Camera& c) {
-  return {{"yaw_deg", c.yaw_deg},         {"pitch_deg", c.pitch_deg},
-          {"distance", c.distance},       {"half_extent", c.half_extent},
-          {"width", c.width},             {"height", c.height}};
+  return {{"yaw_deg", c.yaw_deg},         {"pitch_deg", c.pitch_deg}, {"distance", c.distance},
+          {"half_extent", c.half_extent}, {"width", c.width},         {"height", c.height}};
 }
 
 void write_view(const fs::path& dir, const std::string& stem, const GBuffer& g, bool all_layers) {
@@ -87,13 +86,13 @@ void run_render(const RenderArgs& args) {
     nlohmann::json cameras = nlohmann::json::array();
     std::vector<ContactSheetTile> colors, normals, depths;
     for (std::size_t i = 0; i < views.size(); ++i) {
-      const Camera camera = fit_camera(mesh, views[i].yaw_deg, views[i].pitch_deg,
-                                       args.resolution, args.resolution, args.fill);
+      const Camera camera = fit_camera(mesh, views[i].yaw_deg, views[i].pitch_deg, args.resolution,
+                                       args.resolution, args.fill);
       const GBuffer g = renderer.render(camera, options);
       const std::string stem = fmt::format("view_{:02d}", i);
       write_view(dir, stem, g, args.all_layers);
-      const std::string label = fmt::format("{:02d}  yaw {:g}  pitch {:g}", i, views[i].yaw_deg,
-                                            views[i].pitch_deg);
+      const std::string label =
+          fmt::format("{:02d}  yaw {:g}  pitch {:g}", i, views[i].yaw_deg, views[i].pitch_deg);
       colors.push_back({g.color, label});
       normals.push_back({normal_to_color(g), "normals"});
       depths.push_back({depth_to_gray(g), "depth"});
@@ -128,7 +127,8 @@ void run_render(const RenderArgs& args) {
       if (!out) throw IoError("cannot write '" + (dir / "cameras.json").string() + "'");
     });
   });
-  spdlog::info("wrote {} views and {}", views.size(), (fs::path(args.output) / "contact_sheet.png").string());
+  spdlog::info("wrote {} views and {}", views.size(),
+               (fs::path(args.output) / "contact_sheet.png").string());
 }
 
 }  // namespace

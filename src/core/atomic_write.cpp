@@ -1,9 +1,9 @@
 #include "core/atomic_write.hpp"
 
+#include <unistd.h>
 #include <atomic>
 #include <string>
 #include <system_error>
-#include <unistd.h>
 
 #include "core/error.hpp"
 
@@ -22,7 +22,8 @@ fs::path temporary_sibling(const fs::path& target) {
 
 }  // namespace
 
-void write_atomically(const fs::path& target, const std::function<void(const fs::path& tmp)>& write) {
+void write_atomically(const fs::path& target,
+                      const std::function<void(const fs::path& tmp)>& write) {
   const fs::path dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) {
@@ -40,8 +41,8 @@ void write_atomically(const fs::path& target, const std::function<void(const fs:
   if (ec) {
     std::error_code ignored;
     fs::remove(tmp, ignored);
-    throw IoError("cannot rename '" + tmp.string() + "' to '" + target.string() + "': " +
-                  ec.message());
+    throw IoError("cannot rename '" + tmp.string() + "' to '" + target.string() +
+                  "': " + ec.message());
   }
 }
 
@@ -82,8 +83,8 @@ void write_directory_atomically(const fs::path& target,
     std::error_code ignored;
     if (!aside.empty()) fs::rename(aside, absolute, ignored);
     fs::remove_all(tmp, ignored);
-    throw IoError("cannot rename '" + tmp.string() + "' to '" + target.string() + "': " +
-                  ec.message());
+    throw IoError("cannot rename '" + tmp.string() + "' to '" + target.string() +
+                  "': " + ec.message());
   }
   if (!aside.empty()) fs::remove_all(aside, ec);
 }

@@ -1,10 +1,10 @@
 #include "core/image.hpp"
 
+#include <sys/mman.h>
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <new>
-#include <sys/mman.h>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -77,10 +77,18 @@ Image from_mat(const cv::Mat& mat) {
   }
   double scale = 1.0;
   switch (mat.depth()) {
-    case CV_8U: scale = 1.0 / 255.0; break;
-    case CV_16U: scale = 1.0 / 65535.0; break;
-    case CV_32F: scale = 1.0; break;
-    case CV_64F: scale = 1.0; break;
+    case CV_8U:
+      scale = 1.0 / 255.0;
+      break;
+    case CV_16U:
+      scale = 1.0 / 65535.0;
+      break;
+    case CV_32F:
+      scale = 1.0;
+      break;
+    case CV_64F:
+      scale = 1.0;
+      break;
     default:
       throw InputError("cv::Mat depth " + std::to_string(mat.depth()) +
                        " is not supported (8U, 16U, 32F, 64F)");
@@ -88,7 +96,8 @@ Image from_mat(const cv::Mat& mat) {
   cv::Mat f;
   mat.convertTo(f, CV_32F, scale);
   Image image(f.rows, f.cols, channels);
-  const std::size_t row_floats = static_cast<std::size_t>(f.cols) * static_cast<std::size_t>(channels);
+  const std::size_t row_floats =
+      static_cast<std::size_t>(f.cols) * static_cast<std::size_t>(channels);
   for (int y = 0; y < f.rows; ++y) {
     std::memcpy(image.pixel(y, 0), f.ptr<float>(y), row_floats * sizeof(float));
   }

@@ -1,8 +1,9 @@
 #pragma once
 // Image: an H×W×C float32 raster, C ∈ {1, 3, 4}, stored row-major and interleaved
-// (index ((y · W) + x) · C + c). Conventions (DESIGN.md section 2): row 0 is the top, x grows to the
-// right, colour is in [0, 1] with channels in RGB(A) order, alpha is straight (not premultiplied).
-// Values are not clamped: depth maps hold +inf on the background, normals hold [−1, 1].
+// (index ((y · W) + x) · C + c). Conventions (DESIGN.md section 2): row 0 is the top, x grows to
+// the right, colour is in [0, 1] with channels in RGB(A) order, alpha is straight (not
+// premultiplied). Values are not clamped: depth maps hold +inf on the background, normals hold [−1,
+// 1].
 //
 // Image is a value type: copying copies the pixels.
 

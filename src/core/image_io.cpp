@@ -32,11 +32,20 @@ void configure_opencv_codecs() {
 Image mat_to_rgb_image(const cv::Mat& decoded) {
   cv::Mat rgb;
   switch (decoded.channels()) {
-    case 1: rgb = decoded; break;
-    case 2: cv::cvtColor(decoded, rgb, cv::COLOR_GRAY2RGB); break;  // grey+alpha decodes rarely
-    case 3: cv::cvtColor(decoded, rgb, cv::COLOR_BGR2RGB); break;
-    case 4: cv::cvtColor(decoded, rgb, cv::COLOR_BGRA2RGBA); break;
-    default: throw InputError("image with " + std::to_string(decoded.channels()) + " channels");
+    case 1:
+      rgb = decoded;
+      break;
+    case 2:
+      cv::cvtColor(decoded, rgb, cv::COLOR_GRAY2RGB);
+      break;  // grey+alpha decodes rarely
+    case 3:
+      cv::cvtColor(decoded, rgb, cv::COLOR_BGR2RGB);
+      break;
+    case 4:
+      cv::cvtColor(decoded, rgb, cv::COLOR_BGRA2RGBA);
+      break;
+    default:
+      throw InputError("image with " + std::to_string(decoded.channels()) + " channels");
   }
   return from_mat(rgb);
 }

@@ -6,9 +6,12 @@ namespace e3d {
 
 const char* to_string(WrapMode mode) {
   switch (mode) {
-    case WrapMode::kRepeat: return "repeat";
-    case WrapMode::kClamp: return "clamp";
-    case WrapMode::kMirror: return "mirror";
+    case WrapMode::kRepeat:
+      return "repeat";
+    case WrapMode::kClamp:
+      return "clamp";
+    case WrapMode::kMirror:
+      return "mirror";
   }
   return "?";
 }

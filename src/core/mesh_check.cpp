@@ -15,8 +15,8 @@ namespace {
 
 template <typename Vec>
 std::size_t count_non_finite(const std::vector<Vec>& values) {
-  return static_cast<std::size_t>(std::count_if(values.begin(), values.end(),
-                                                [](const Vec& v) { return !v.allFinite(); }));
+  return static_cast<std::size_t>(
+      std::count_if(values.begin(), values.end(), [](const Vec& v) { return !v.allFinite(); }));
 }
 
 void check_indices(const std::vector<Eigen::Vector3i>& index_faces, std::size_t count,

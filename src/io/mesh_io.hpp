@@ -49,7 +49,8 @@
 //                 the factor or texture has alpha < 1; embedded 8-bit PNG base-colour textures
 //                 (sRGB by glTF's definition of baseColorTexture), one per distinct Image;
 //                 samplers with the wrap modes.
-//   .obj          OBJ + `<stem>.mtl` + one PNG per distinct texture beside it (`<stem>_texture.png`,
+//   .obj          OBJ + `<stem>.mtl` + one PNG per distinct texture beside it
+//   (`<stem>_texture.png`,
 //                 or `<stem>_texture_<k>.png` when there are several; spaces in the stem become
 //                 '_'), written PNGs first and the OBJ last. Material names lose whitespace and are
 //                 made unique; `-clamp on` when both wrap modes are kClamp (OBJ has no mirror).

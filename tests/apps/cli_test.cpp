@@ -2,13 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
@@ -114,8 +114,8 @@ TEST_F(Cli, RenderWritesEveryLayerAndAContactSheet) {
   const fs::path out = dir_ / "render";
   const CliRun r = run("-q render " + q(kSpot) + " -o " + q(out) + " --views '0,0;90,30' -r 64");
   ASSERT_EQ(r.code, 0) << r.out;
-  for (const char* layer : {"color.png", "normal.png", "depth.png", "depth.exr", "foreground.png",
-                            "cosine.png"}) {
+  for (const char* layer :
+       {"color.png", "normal.png", "depth.png", "depth.exr", "foreground.png", "cosine.png"}) {
     EXPECT_TRUE(fs::exists(out / (std::string("view_01_") + layer))) << layer;
   }
   const Image sheet = read_image(out / "contact_sheet.png");

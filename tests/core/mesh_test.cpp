@@ -20,10 +20,10 @@ Mesh two_triangles() {
 
 TEST(MeshCheck, DropsDegenerateAndDuplicateFaces) {
   Mesh m = two_triangles();
-  m.positions.push_back({1, 0, 0});                 // collinear with 0 and 1
-  m.faces.push_back({0, 0, 2});                     // repeated index
-  m.faces.push_back({2, 0, 1});                     // duplicate of face 0, rotated
-  m.faces.push_back({0, 4, 1});                     // zero area
+  m.positions.push_back({1, 0, 0});  // collinear with 0 and 1
+  m.faces.push_back({0, 0, 2});      // repeated index
+  m.faces.push_back({2, 0, 1});      // duplicate of face 0, rotated
+  m.faces.push_back({0, 4, 1});      // zero area
   m.face_materials = {0, 0, 0, 0, 0};
   const SanitizeReport r = sanitize_mesh(m, "test.obj");
   EXPECT_EQ(r.degenerate_faces_dropped, 2u);
@@ -95,7 +95,8 @@ TEST(Primitives, IcosphereIsOnTheSphereAndOutwardFacing) {
     area += face_area(s, f);
     const Eigen::Vector3f c = (s.positions[static_cast<std::size_t>(s.faces[f][0])] +
                                s.positions[static_cast<std::size_t>(s.faces[f][1])] +
-                               s.positions[static_cast<std::size_t>(s.faces[f][2])]) / 3.0f;
+                               s.positions[static_cast<std::size_t>(s.faces[f][2])]) /
+                              3.0f;
     EXPECT_GT(face_normal(s, f).dot(c), 0.0f);
   }
   for (const auto& p : s.positions) EXPECT_NEAR(p.norm(), 0.5f, 1e-6f);

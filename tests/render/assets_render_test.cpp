@@ -3,10 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <cmath>
 #include <filesystem>
 #include <set>
-#include <unistd.h>
 
 #include "core/camera.hpp"
 #include "core/transform.hpp"
@@ -81,7 +81,8 @@ TEST(RenderAssets, BoxTexturedRepeatsItsTextureOutsideTheUnitSquare) {
   for (int y = 0; y < 128; ++y) {
     for (int x = 0; x < 128; ++x) {
       if (repeat.face_at(y, x) < 0) continue;
-      for (int c = 0; c < 3; ++c) diff += std::abs(repeat.color.at(y, x, c) - clamp.color.at(y, x, c));
+      for (int c = 0; c < 3; ++c)
+        diff += std::abs(repeat.color.at(y, x, c) - clamp.color.at(y, x, c));
       ++count;
     }
   }
@@ -104,7 +105,8 @@ TEST(RenderAssets, GlbRoundTripRendersIdentically) {
   const GBuffer gb = render_gbuffer(back, cam);
   double max_diff = 0.0;
   for (std::size_t i = 0; i < ga.color.data().size(); ++i) {
-    max_diff = std::max(max_diff, static_cast<double>(std::abs(ga.color.data()[i] - gb.color.data()[i])));
+    max_diff =
+        std::max(max_diff, static_cast<double>(std::abs(ga.color.data()[i] - gb.color.data()[i])));
   }
   // 8-bit texture written back exactly; positions are float-identical.
   EXPECT_LT(max_diff, 1e-5);

@@ -2,10 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include <sys/wait.h>
 #include <unistd.h>
-#include <array>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -14,6 +11,7 @@
 
 #include "core/image_io.hpp"
 #include "io/mesh_io.hpp"
+#include "run_cli.hpp"
 
 namespace e3d {
 namespace {
@@ -23,27 +21,13 @@ namespace fs = std::filesystem;
 const fs::path kSpot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
 const fs::path kBox = fs::path(E3D_TEST_DATA_DIR) / "BoxTextured" / "BoxTextured.glb";
 
-struct CliRun {
-  int code = -1;
-  std::string out;  // stdout and stderr together
-};
+using testing_cli::CliRun;
 
-// Captures stdout and stderr together, or stdout alone (stderr discarded) when asked.
 CliRun run(const std::string& args, bool stdout_only = false) {
-  const std::string cmd =
-      std::string(E3D_CLI) + " " + args + (stdout_only ? " 2>/dev/null" : " 2>&1");
-  CliRun r;
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return testing_cli::run_cli(args, stdout_only);
 }
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string q(const fs::path& p) { return testing_cli::quoted(p); }
 
 class Cli : public ::testing::Test {
  protected:

@@ -1,0 +1,38 @@
+#pragma once
+// Runs the elevate3d binary (path in the E3D_CLI definition) as a user would, for the end-to-end
+// tests of tests/apps.
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+namespace e3d::testing_cli {
+
+struct CliRun {
+  int code = -1;    // exit code; −1 when the process did not exit normally
+  std::string out;  // stdout and stderr together, or stdout alone
+};
+
+// Runs `elevate3d ARGS` through the shell; stderr is merged into `out` unless stdout_only, in
+// which case it is discarded (for machine-readable output such as `info --json`).
+inline CliRun run_cli(const std::string& args, bool stdout_only = false) {
+  const std::string cmd =
+      std::string(E3D_CLI) + " " + args + (stdout_only ? " 2>/dev/null" : " 2>&1");
+  CliRun r;
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.out.append(buf.data(), n);
+  const int status = ::pclose(pipe);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+// Single-quotes a path for the shell.
+inline std::string quoted(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
+
+}  // namespace e3d::testing_cli

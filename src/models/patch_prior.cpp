@@ -242,11 +242,17 @@ void PatchPriorVelocity::Impl::posterior_fast(const Latent& x,
       const float qq = q.squaredNorm();
       for (int j = 0; j < k; ++j)
         cl[static_cast<std::size_t>(j)] = {(q - a * centroids.row(j).transpose()).squaredNorm(), j};
-      // Full sort (K is small): probing continues past `probes` while every probed cluster was
-      // empty (k-means can leave a centre without members), so there is always a candidate.
-      std::sort(cl.begin(), cl.end());
+      // Only the `probes` nearest clusters need ordering; probing continues past them while every
+      // probed cluster was empty (k-means can leave a centre without members), and only then is
+      // the rest sorted. Pairs order totally (ties by index), so this equals a full sort.
+      std::partial_sort(cl.begin(), cl.begin() + probes, cl.end());
+      bool sorted_all = probes >= k;
       cand.clear();
       for (int j = 0; j < k && (j < probes || cand.empty()); ++j) {
+        if (j == probes && !sorted_all) {
+          std::sort(cl.begin() + probes, cl.end());
+          sorted_all = true;
+        }
         const int c0 = cl[static_cast<std::size_t>(j)].second;
         const int first = offsets[static_cast<std::size_t>(c0)];
         const int members = offsets[static_cast<std::size_t>(c0) + 1] - first;

@@ -43,7 +43,8 @@
 //          and the test bounds them at 1.5× these values. Speed (2 shared cores, g++ 12 -O3):
 //          ~20 ms per call at 64², ~1.1 s per call at 512×1024 with N = 16000 and stride 2
 //          (~4 s at stride 1), ~1.8 s per full sampler step of `elevate3d enhance` at 512×1024
-//          (load average 3 on the 2 cores); exact mode is ~100× slower at that N.
+//          (load average 3 on the 2 cores); on an idle machine a step takes 3.3 s at stride 2 and
+//          1.4 s at stride 3 (the built-in default, registry.hpp); exact mode is ~100× slower.
 //          Truncation error grows with σ (the posterior spreads over more patches); as σ → 1 the
 //          fast mode degrades toward the mean of the retrieved neighbours rather than of all.
 //

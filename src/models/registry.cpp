@@ -56,7 +56,7 @@ Backend make_builtin(const BackendConfig& config) {
 
 PatchPriorOptions builtin_patch_defaults() {
   PatchPriorOptions o;
-  o.stride = 2;
+  o.stride = 3;
   return o;
 }
 

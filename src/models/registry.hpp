@@ -28,8 +28,10 @@
 namespace e3d {
 
 // The built-in backend's patch options: PatchPriorOptions' defaults (p = 7, average aggregation,
-// fast search, N ≤ 16000, flips) with stride 2, which brings a 512×1024 sampler step to ~1–2 s on 2
-// cores (patch_prior.hpp).
+// fast search, N ≤ 16000, flips) with stride 3: a 1024×512 `enhance` run takes 20.7 s for its 15
+// steps on an idle 2-core machine (1.4 s per step; stride 2: 49 s), and on bench/enhance2d stride 3
+// kept fidelity (PSNR 22.31 vs 22.32 dB, low-pass PSNR 41.5 vs 41.3) with no loss of detail
+// (BRISQUE 48.6 vs 55.6, RAPSD gap 3.57 vs 4.21; bench/RESULTS.md).
 [[nodiscard]] PatchPriorOptions builtin_patch_defaults();
 
 // The built-in backend's sampler defaults, from the issue-3 prototype (a local prior cannot carry

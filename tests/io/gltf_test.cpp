@@ -13,13 +13,6 @@ namespace {
 
 using namespace e3d::test;
 
-bool has_warning(const ReadReport& r, const std::string& text) {
-  for (const auto& w : r.warnings) {
-    if (w.find(text) != std::string::npos) return true;
-  }
-  return false;
-}
-
 // Every face's geometric normal agrees with its corner normals: catches a missing winding flip
 // under mirroring transforms and normals not transformed by the inverse transpose.
 double worst_normal_agreement(const Mesh& m) {

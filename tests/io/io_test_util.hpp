@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/mesh.hpp"
+#include "io/mesh_io.hpp"
 
 namespace e3d::test {
 
@@ -52,6 +53,14 @@ class TempDir {
  private:
   fs::path path_;
 };
+
+// True when one of the reader's warnings contains `text`.
+inline bool has_warning(const ReadReport& r, const std::string& text) {
+  for (const auto& w : r.warnings) {
+    if (w.find(text) != std::string::npos) return true;
+  }
+  return false;
+}
 
 inline void write_text(const fs::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);

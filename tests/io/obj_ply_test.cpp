@@ -14,13 +14,6 @@ namespace {
 
 using namespace e3d::test;
 
-bool has_warning(const ReadReport& r, const std::string& text) {
-  for (const auto& w : r.warnings) {
-    if (w.find(text) != std::string::npos) return true;
-  }
-  return false;
-}
-
 // The first line of `path` that starts with `prefix`, split into numbers.
 std::vector<double> first_line(const fs::path& path, const std::string& prefix) {
   std::ifstream in(path);

@@ -18,3 +18,15 @@ target_compile_definitions(bench_bini PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE
 add_executable(bench_enhance2d enhance2d.cpp)
 target_link_libraries(bench_enhance2d PRIVATE
   elevate3d_options elevate3d_backends elevate3d_eval elevate3d_core opencv_core opencv_imgproc)
+
+# Fusion by screened Poisson (geometry/fusion.hpp): remove, clean, sample 1M points, depth 9.
+add_executable(bench_fusion fusion.cpp)
+target_link_libraries(bench_fusion PRIVATE
+  elevate3d_options elevate3d_geometry elevate3d_render elevate3d_io OpenMP::OpenMP_CXX)
+target_compile_definitions(bench_fusion PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
+# UV atlas (texture/atlas.hpp): charts, LSCM, packing on 100k and 1M faces.
+add_executable(bench_atlas atlas.cpp)
+target_link_libraries(bench_atlas PRIVATE
+  elevate3d_options elevate3d_texture elevate3d_io OpenMP::OpenMP_CXX)
+target_compile_definitions(bench_atlas PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")

@@ -20,3 +20,9 @@ target_sources(elevate3d_geometry PRIVATE
   bini.cpp
 )
 target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)
+# Fusion by screened Poisson (DESIGN.md section 6): Open3D's reconstruction, Embree-backed
+# face-id rasters through elevate3d_render.
+target_sources(elevate3d_geometry PRIVATE
+  fusion.cpp
+)
+target_link_libraries(elevate3d_geometry PRIVATE elevate3d_render)

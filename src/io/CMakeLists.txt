@@ -4,6 +4,7 @@ add_library(elevate3d_io STATIC
   gltf_write.cpp
   obj_io.cpp
   ply_read.cpp
+  ply_write.cpp
 )
 target_link_libraries(elevate3d_io
   PUBLIC elevate3d_core

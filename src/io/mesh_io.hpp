@@ -77,10 +77,14 @@ Mesh read_gltf(const std::filesystem::path& path, ReadReport* report = nullptr);
 Mesh read_obj(const std::filesystem::path& path, ReadReport* report = nullptr);
 Mesh read_ply(const std::filesystem::path& path, ReadReport* report = nullptr);
 
-// Dispatches on the extension: .glb or .obj. Throws InputError for any other.
+// Dispatches on the extension: .glb, .obj or .ply. Throws InputError for any other.
 void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 void write_glb(const std::filesystem::path& path, const Mesh& mesh);
 void write_obj(const std::filesystem::path& path, const Mesh& mesh);
+// Binary little-endian PLY: vertices (x, y, z; nx, ny, nz when the mesh has normals indexed like
+// its positions; red, green, blue as uchar when it has vertex colours) and faces (vertex_indices).
+// No UVs or textures (meshes with UVs: use GLB or OBJ). Read back by read_ply. Written atomically.
+void write_ply(const std::filesystem::path& path, const Mesh& mesh);
 
 // The extensions read_mesh accepts, for help texts: ".gltf .glb .obj .ply".
 const char* supported_mesh_extensions();

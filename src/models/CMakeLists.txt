@@ -2,6 +2,7 @@ add_library(elevate3d_models STATIC
   latent.cpp
   patch_prior.cpp
   pixel_codec.cpp
+  luminance_relief.cpp
 )
 target_link_libraries(elevate3d_models
   PUBLIC elevate3d_core

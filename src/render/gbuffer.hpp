@@ -31,12 +31,17 @@
 #include "core/camera.hpp"
 #include "core/image.hpp"
 #include "core/mesh.hpp"
+#include "render/surface_color.hpp"
 
 namespace e3d {
 
 struct RenderOptions {
   // 2×2 supersampling of the colour output (the other layers stay one sample per pixel centre).
   bool supersample = false;
+  // Colour for meshes without UVs (the Poisson meshes of the loop): when set and the mesh has no
+  // UVs, the colour layer is source.colors(hit point, world normal of the side seen) instead of
+  // vertex colour × factor. Not owned; must outlive the render() call.
+  const SurfaceColorSource* surface_color = nullptr;
 };
 
 // All layers are camera.height × camera.width, row 0 at the top. On background pixels:

@@ -6,3 +6,7 @@ add_dependencies(test_cli elevate3d)
 e3d_add_test(test_enhance_cli SOURCES enhance_cli_test.cpp LIBS elevate3d_core)
 target_compile_definitions(test_enhance_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_enhance_cli elevate3d)
+# `elevate3d integrate` end to end: render → integrate convention round trip, bad input.
+e3d_add_test(test_integrate_cli SOURCES integrate_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_integrate_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_integrate_cli elevate3d)

@@ -8,3 +8,6 @@ e3d_add_test(test_geometry_normals
 e3d_add_test(test_bini
   SOURCES bini_test.cpp
   LIBS elevate3d_geometry elevate3d_render)
+e3d_add_test(test_fusion
+  SOURCES fusion_test.cpp
+  LIBS elevate3d_geometry elevate3d_render elevate3d_io)

@@ -7,3 +7,6 @@ e3d_add_test(test_patch_prior
 e3d_add_test(test_registry
   SOURCES registry_test.cpp
   LIBS elevate3d_backends)
+e3d_add_test(test_luminance_relief
+  SOURCES luminance_relief_test.cpp
+  LIBS elevate3d_models elevate3d_render elevate3d_geometry)

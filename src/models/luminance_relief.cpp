@@ -1,0 +1,1 @@
+#include "models/luminance_relief.hpp"

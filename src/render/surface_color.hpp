@@ -1,0 +1,25 @@
+#pragma once
+// SurfaceColorSource: colour of arbitrary surface points, for meshes that carry no UVs or vertex
+// colours (the Poisson meshes of the refinement loop). The renderer asks it for the colour of each
+// hit (RenderOptions::surface_color); the baker asks it for the colour of each texel's surface
+// point. texture/projection_texture.hpp implements it with the view images (DESIGN.md section 7).
+
+#include <Eigen/Core>
+#include <span>
+
+namespace e3d {
+
+class SurfaceColorSource {
+ public:
+  virtual ~SurfaceColorSource() = default;
+
+  // Straight-alpha RGBA in [0, 1] at `points` (world space) with `normals` (world space, unit,
+  // pointing out of the side of the surface being coloured), one entry of `out` per point; alpha 0
+  // where the source has no colour for the point. The three spans have the same length (the
+  // implementation may assume it). Must be safe to call concurrently from several threads.
+  virtual void colors(std::span<const Eigen::Vector3f> points,
+                      std::span<const Eigen::Vector3f> normals,
+                      std::span<Eigen::Vector4f> out) const = 0;
+};
+
+}  // namespace e3d

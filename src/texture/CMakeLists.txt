@@ -1,0 +1,12 @@
+# Projection mapping, UV atlas, bake and export (DESIGN.md section 7).
+add_library(elevate3d_texture STATIC
+  projection_texture.cpp
+  atlas.cpp
+  pack.cpp
+  bake.cpp
+  export.cpp
+)
+target_link_libraries(elevate3d_texture
+  PUBLIC elevate3d_core elevate3d_render
+  PRIVATE elevate3d_geometry opencv_core opencv_imgproc OpenMP::OpenMP_CXX
+          spdlog::spdlog)

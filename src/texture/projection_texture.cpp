@@ -1,0 +1,1 @@
+#include "texture/projection_texture.hpp"

@@ -61,29 +61,56 @@ struct Padded {
   [[nodiscard]] const double* data() const { return storage.data() + 1; }
 };
 
+// The matrix entries are stored in single precision: the CG loops are bound by memory traffic,
+// and rounding the weights (sigmoids in (0, 1)) to 24 bits changes the system by ~1e−7 relative,
+// far below the 1e−3 CG tolerance. Vectors, targets and the energy stay in double.
 struct System {
-  // Edge to the right neighbour and to the one below: weight and weighted target.
-  std::vector<double> wr, gr, wd, gd;
+  // Edge to the right neighbour and to the one below: weight (and, in gr/gd, weighted target).
+  std::vector<float> wr, wd;
+  std::vector<double> gr, gd;
   // Copies of the left and up edge weights of each pixel (wl[i] = wr[i − 1], wu[i] = wd[up[i]]).
-  std::vector<double> wl, wu;
-  std::vector<double> diag, inv_diag, lambda;
+  std::vector<float> wl, wu;
+  std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
+  std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
+  std::vector<float> lambda_f;       // λ for the matrix-free operator
 };
 
-// q = A p, returns p · q.
+// q = A p, returns p · q. Written as Σ_j w_ij (p_i − p_j) + λ_i p_i rather than with a stored
+// diagonal, so that A keeps the graph Laplacian's exact null space (constants, where λ = 0) with
+// single-precision weights: a rounded diagonal could make A slightly indefinite.
+// Raw pointers to the operator's arrays, so that the stencil loops do not reload them through the
+// vectors (the compiler cannot rule out that the written vector aliases them).
+struct Stencil {
+  const float* wr;
+  const float* wl;
+  const float* wd;
+  const float* wu;
+  const float* lam;
+  const Index* up;
+  const Index* down;
+  Stencil(const Grid& g, const System& s)
+      : wr(s.wr.data()),
+        wl(s.wl.data()),
+        wd(s.wd.data()),
+        wu(s.wu.data()),
+        lam(s.lambda_f.data()),
+        up(g.up.data()),
+        down(g.down.data()) {}
+  // (A p)_i.
+  [[nodiscard]] double at(const double* p, Index i) const {
+    const double pi = p[i];
+    return static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wl[i] * (pi - p[i - 1]) +
+           wd[i] * (pi - p[down[i]]) + wu[i] * (pi - p[up[i]]);
+  }
+};
+
 double apply(const Grid& g, const System& s, const double* p, double* q, int nt) {
   const Index n = g.n;
-  const Index* up = g.up.data();
-  const Index* down = g.down.data();
-  const double* wr = s.wr.data();
-  const double* wl = s.wl.data();
-  const double* wd = s.wd.data();
-  const double* wu = s.wu.data();
-  const double* dg = s.diag.data();
+  const Stencil a(g, s);
   double pq = 0.0;
 #pragma omp parallel for schedule(static) reduction(+ : pq) if (n >= kParallelMin) num_threads(nt)
   for (Index i = 0; i < n; ++i) {
-    const double v =
-        dg[i] * p[i] - wr[i] * p[i + 1] - wl[i] * p[i - 1] - wd[i] * p[down[i]] - wu[i] * p[up[i]];
+    const double v = a.at(p, i);
     q[i] = v;
     pq += p[i] * v;
   }
@@ -101,7 +128,7 @@ CgOutcome solve_cg(const Grid& g, const System& s, const std::vector<double>& b,
   Padded p(n);
   std::vector<double> r(static_cast<std::size_t>(n));
   std::vector<double> q(static_cast<std::size_t>(n));
-  const double* inv = s.inv_diag.data();
+  const float* inv = s.inv_diag.data();
   double* pp = p.data();
 
   // r = b − A x
@@ -236,18 +263,7 @@ class MgSolver {
     int h = (g.height + 1) / 2;
     int w = (g.width + 1) / 2;
     while (true) {
-      Level l;
-      l.h = h;
-      l.w = w;
-      const auto n = static_cast<std::size_t>(h) * static_cast<std::size_t>(w);
-      l.wr.assign(n, 0.0);
-      l.wd.assign(n, 0.0);
-      l.lam.assign(n, 0.0);
-      l.inv.assign(n, 0.0);
-      l.x.assign(n, 0.0);
-      l.b.assign(n, 0.0);
-      l.r.assign(n, 0.0);
-      levels_.push_back(std::move(l));
+      levels_.emplace_back(h, w);
       if (std::min(h, w) <= 8) break;
       h = (h + 1) / 2;
       w = (w + 1) / 2;
@@ -264,116 +280,161 @@ class MgSolver {
   // Builds the coarse operators from the fine system (call after the weights change).
   void setup(const System& s) {
     Level& l1 = levels_[0];
-    std::fill(l1.wr.begin(), l1.wr.end(), 0.0);
-    std::fill(l1.wd.begin(), l1.wd.end(), 0.0);
-    std::fill(l1.lam.begin(), l1.lam.end(), 0.0);
+    l1.clear_operator();
+    double* lam1 = l1.lam.data() + l1.pad;
+    double* wr1 = l1.wr.data() + l1.pad;
+    double* wd1 = l1.wd.data() + l1.pad;
     for (Index i = 0; i < g_.n; ++i) {
       const auto ui = static_cast<std::size_t>(i);
-      const auto c = static_cast<std::size_t>(cell_[ui]);
-      l1.lam[c] += s.lambda[ui];
-      if (g_.has_right[ui] && cell_[ui + 1] != cell_[ui]) l1.wr[c] += s.wr[ui];
-      if (g_.has_down[ui] && cell_[static_cast<std::size_t>(g_.down[ui])] != cell_[ui]) {
-        l1.wd[c] += s.wd[ui];
-      }
+      const Index c = cell_[ui];
+      lam1[c] += s.lambda[ui];
+      if (g_.has_right[ui] && cell_[ui + 1] != c) wr1[c] += s.wr[ui];
+      if (g_.has_down[ui] && cell_[static_cast<std::size_t>(g_.down[ui])] != c) wd1[c] += s.wd[ui];
     }
-    finish(l1);
+    l1.finish();
     for (std::size_t k = 1; k < levels_.size(); ++k) {
       const Level& f = levels_[k - 1];
       Level& c = levels_[k];
-      std::fill(c.wr.begin(), c.wr.end(), 0.0);
-      std::fill(c.wd.begin(), c.wd.end(), 0.0);
-      std::fill(c.lam.begin(), c.lam.end(), 0.0);
-      for (int y = 0; y < f.h; ++y) {
-        for (int x = 0; x < f.w; ++x) {
-          const auto fi = static_cast<std::size_t>(y * f.w + x);
-          const auto ci = static_cast<std::size_t>((y / 2) * c.w + x / 2);
-          c.lam[ci] += f.lam[fi];
-          if (x % 2 == 1) c.wr[ci] += f.wr[fi];
-          if (y % 2 == 1) c.wd[ci] += f.wd[fi];
+      const double* flam = f.lam.data() + f.pad;
+      const double* fwr = f.wr.data() + f.pad;
+      const double* fwd = f.wd.data() + f.pad;
+      double* clam = c.lam.data() + c.pad;
+      double* cwr = c.wr.data() + c.pad;
+      double* cwd = c.wd.data() + c.pad;
+      // Gathered per coarse cell: λ of its (up to) 4 fine cells, the right edges of its right
+      // column and the down edges of its bottom row (the edges that leave the aggregate).
+      for (int cy = 0; cy < c.h; ++cy) {
+        for (int cx = 0; cx < c.w; ++cx) {
+          const int y0 = 2 * cy;
+          const int x0 = 2 * cx;
+          const bool has_x1 = x0 + 1 < f.w;
+          const bool has_y1 = y0 + 1 < f.h;
+          const std::ptrdiff_t f0 = static_cast<std::ptrdiff_t>(y0) * f.w + x0;
+          const std::ptrdiff_t f1 = f0 + f.w;
+          double lam = flam[f0];
+          double wr = 0.0;
+          double wd = 0.0;
+          if (has_x1) {
+            lam += flam[f0 + 1];
+            wr += fwr[f0 + 1];
+          }
+          if (has_y1) {
+            lam += flam[f1];
+            wd += fwd[f1];
+            if (has_x1) {
+              lam += flam[f1 + 1];
+              wr += fwr[f1 + 1];
+              wd += fwd[f1 + 1];
+            }
+          }
+          const std::ptrdiff_t ci = static_cast<std::ptrdiff_t>(cy) * c.w + cx;
+          clam[ci] = lam;
+          cwr[ci] = wr;
+          cwd[ci] = wd;
         }
       }
-      finish(c);
+      c.finish();
     }
   }
 
-  // z = M⁻¹ r (one V-cycle from zero).
-  void precondition(const System& s, const double* r, double* z, Padded& work, double* q) {
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z. The fine-level steps are fused into four
+  // passes: pre-smoothing from zero (x = ω D⁻¹ r), its residual restricted to the level-1 cells,
+  // the coarse correction, and the post-smoothing written straight into z.
+  double precondition(const System& s, const double* r, double* z, Padded& work) {
     const Index n = g_.n;
-    const double* inv = s.inv_diag.data();
+    const float* inv = s.inv_diag.data();
+    const Stencil a(g_, s);
+    const Index* cell = cell_.data();
+    const int nt = nt_;
     double* x = work.data();
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) x[i] = kOmega * inv[i] * r[i];
-    smooth_fine(s, r, x, q, kSweeps - 1);
-    apply(g_, s, x, q, nt_);
     Level& l1 = levels_[0];
+    double* b1 = l1.b.data() + l1.pad;
     std::fill(l1.b.begin(), l1.b.end(), 0.0);
-    for (Index i = 0; i < n; ++i) {
-      l1.b[static_cast<std::size_t>(cell_[static_cast<std::size_t>(i)])] += r[i] - q[i];
-    }
+    for (Index i = 0; i < n; ++i) b1[cell[i]] += r[i] - a.at(x, i);
     cycle(0);
+    const double* e1 = l1.x.data() + l1.pad;
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) x[i] += e1[cell[i]];
+    double rz = 0.0;
+#pragma omp parallel for schedule(static) reduction(+ : rz) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) {
-      x[i] += l1.x[static_cast<std::size_t>(cell_[static_cast<std::size_t>(i)])];
+      const double zi = x[i] + kOmega * inv[i] * (r[i] - a.at(x, i));
+      z[i] = zi;
+      rz += r[i] * zi;
     }
-    smooth_fine(s, r, x, q, kSweeps);
-    std::copy(x, x + n, z);
+    return rz;
   }
 
  private:
-  static constexpr int kSweeps = 1;
   static constexpr int kCoarsestSweeps = 40;
   static constexpr double kOmega = 0.8;
 
+  // A dense coarse grid. Every array holds h·w cells plus `pad` = w + 1 zeros before and after,
+  // so that the 5-point stencil needs no bounds test: the right weight of the last column and
+  // the down weight of the last row are 0 by construction (no edge leaves the grid), and the
+  // neighbours outside the grid are padding zeros.
   struct Level {
     int h = 0;
     int w = 0;
-    std::vector<double> wr, wd, lam, inv, x, b, r;
+    std::size_t n = 0;
+    std::ptrdiff_t pad = 0;
+    std::vector<double> wr, wd, lam, diag, inv, x, b, r;
+    Level(int height, int width)
+        : h(height),
+          w(width),
+          n(static_cast<std::size_t>(height) * static_cast<std::size_t>(width)),
+          pad(width + 1) {
+      const std::size_t size = n + 2 * static_cast<std::size_t>(pad);
+      for (auto* v : {&wr, &wd, &lam, &diag, &inv, &x, &b, &r}) v->assign(size, 0.0);
+    }
+    void clear_operator() {
+      std::fill(wr.begin(), wr.end(), 0.0);
+      std::fill(wd.begin(), wd.end(), 0.0);
+      std::fill(lam.begin(), lam.end(), 0.0);
+    }
+    // Diagonal (Σ edge weights + λ) and its inverse (0 on empty cells).
+    void finish() {
+      const double* pwr = wr.data() + pad;
+      const double* pwd = wd.data() + pad;
+      const double* plam = lam.data() + pad;
+      double* pd = diag.data() + pad;
+      double* pinv = inv.data() + pad;
+      const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(n);
+      for (std::ptrdiff_t i = 0; i < cells; ++i) {
+        const double d = pwr[i] + pwd[i] + plam[i] + pwr[i - 1] + pwd[i - w];
+        pd[i] = d;
+        pinv[i] = d > 0.0 ? 1.0 / d : 0.0;
+      }
+    }
   };
 
-  static void finish(Level& l) {
-    for (int y = 0; y < l.h; ++y) {
-      for (int x = 0; x < l.w; ++x) {
-        const auto i = static_cast<std::size_t>(y * l.w + x);
-        double d = l.wr[i] + l.wd[i] + l.lam[i];
-        if (x > 0) d += l.wr[i - 1];
-        if (y > 0) d += l.wd[i - static_cast<std::size_t>(l.w)];
-        l.inv[i] = d > 0.0 ? 1.0 / d : 0.0;
-      }
-    }
-  }
-
-  void smooth_fine(const System& s, const double* r, double* x, double* q, int sweeps) {
-    const Index n = g_.n;
-    const double* inv = s.inv_diag.data();
-    for (int k = 0; k < sweeps; ++k) {
-      apply(g_, s, x, q, nt_);
-      for (Index i = 0; i < n; ++i) x[i] += kOmega * inv[i] * (r[i] - q[i]);
-    }
-  }
-
+  // r = b − A x on a coarse level.
   static void residual(Level& l) {
-    for (int y = 0; y < l.h; ++y) {
-      for (int x = 0; x < l.w; ++x) {
-        const auto i = static_cast<std::size_t>(y * l.w + x);
-        const auto w = static_cast<std::size_t>(l.w);
-        double d = l.wr[i] + l.wd[i] + l.lam[i];
-        double off =
-            l.wr[i] * (x + 1 < l.w ? l.x[i + 1] : 0.0) + l.wd[i] * (y + 1 < l.h ? l.x[i + w] : 0.0);
-        if (x > 0) {
-          d += l.wr[i - 1];
-          off += l.wr[i - 1] * l.x[i - 1];
-        }
-        if (y > 0) {
-          d += l.wd[i - w];
-          off += l.wd[i - w] * l.x[i - w];
-        }
-        l.r[i] = l.b[i] - (d * l.x[i] - off);
-      }
+    const double* wr = l.wr.data() + l.pad;
+    const double* wd = l.wd.data() + l.pad;
+    const double* d = l.diag.data() + l.pad;
+    const double* x = l.x.data() + l.pad;
+    const double* b = l.b.data() + l.pad;
+    double* r = l.r.data() + l.pad;
+    const std::ptrdiff_t w = l.w;
+    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
+    for (std::ptrdiff_t i = 0; i < cells; ++i) {
+      r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
+                     wd[i - w] * x[i - w]);
     }
   }
 
+  // Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
   static void smooth(Level& l, int sweeps) {
+    const double* inv = l.inv.data() + l.pad;
+    const double* r = l.r.data() + l.pad;
+    double* x = l.x.data() + l.pad;
+    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
     for (int k = 0; k < sweeps; ++k) {
       residual(l);
-      for (std::size_t i = 0; i < l.x.size(); ++i) l.x[i] += kOmega * l.inv[i] * l.r[i];
+      for (std::ptrdiff_t i = 0; i < cells; ++i) x[i] += kOmega * inv[i] * r[i];
     }
   }
 
@@ -384,24 +445,34 @@ class MgSolver {
       smooth(l, kCoarsestSweeps);
       return;
     }
-    smooth(l, kSweeps);
+    smooth(l, 1);
     residual(l);
     Level& c = levels_[k + 1];
-    std::fill(c.b.begin(), c.b.end(), 0.0);
-    for (int y = 0; y < l.h; ++y) {
-      for (int x = 0; x < l.w; ++x) {
-        c.b[static_cast<std::size_t>((y / 2) * c.w + x / 2)] +=
-            l.r[static_cast<std::size_t>(y * l.w + x)];
+    // Restriction (Pᵀ): each coarse cell sums the residuals of its 2×2 fine cells.
+    const double* r = l.r.data() + l.pad;
+    double* cb = c.b.data() + c.pad;
+    for (int cy = 0; cy < c.h; ++cy) {
+      const std::ptrdiff_t f0 = static_cast<std::ptrdiff_t>(2 * cy) * l.w;
+      const bool has_y1 = 2 * cy + 1 < l.h;
+      double* row = cb + static_cast<std::ptrdiff_t>(cy) * c.w;
+      for (int cx = 0; cx < c.w; ++cx) {
+        const std::ptrdiff_t fi = f0 + 2 * cx;
+        const bool has_x1 = 2 * cx + 1 < l.w;
+        double v = r[fi] + (has_x1 ? r[fi + 1] : 0.0);
+        if (has_y1) v += r[fi + l.w] + (has_x1 ? r[fi + l.w + 1] : 0.0);
+        row[cx] = v;
       }
     }
     cycle(k + 1);
+    // Prolongation (P): piecewise constant.
+    const double* cx_ = c.x.data() + c.pad;
+    double* x = l.x.data() + l.pad;
     for (int y = 0; y < l.h; ++y) {
-      for (int x = 0; x < l.w; ++x) {
-        l.x[static_cast<std::size_t>(y * l.w + x)] +=
-            c.x[static_cast<std::size_t>((y / 2) * c.w + x / 2)];
-      }
+      const double* crow = cx_ + static_cast<std::ptrdiff_t>(y / 2) * c.w;
+      double* row = x + static_cast<std::ptrdiff_t>(y) * l.w;
+      for (int xx = 0; xx < l.w; ++xx) row[xx] += crow[xx / 2];
     }
-    smooth(l, kSweeps);
+    smooth(l, 1);
   }
 
   const Grid& g_;
@@ -432,15 +503,16 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   }
   const double threshold = tol * tol * bb;
   if (rr <= threshold) return 0;
-  mg.precondition(s, r.data(), zv.data(), work, q.data());
-  double rz = 0.0;
-  for (std::size_t i = 0; i < un; ++i) {
-    p.data()[i] = zv[i];
-    rz += r[i] * zv[i];
-  }
+  double rz = mg.precondition(s, r.data(), zv.data(), work);
+  std::copy(zv.begin(), zv.end(), p.data());
   int it = 0;
+  double* pp = p.data();
+  double* xd = x.data();
+  double* rd = r.data();
+  const double* qd = q.data();
+  const double* zd = zv.data();
   while (rr > threshold && it < max_iterations) {
-    const double pq = apply(g, s, p.data(), q.data(), nt);
+    const double pq = apply(g, s, pp, q.data(), nt);
     if (!(pq > 0.0) || !std::isfinite(pq)) {
       if (pq == 0.0) break;
       throw SolverError("integrate_bini: CG (multigrid) broke down after " + std::to_string(it) +
@@ -448,10 +520,11 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
     }
     const double alpha = rz / pq;
     rr = 0.0;
-    for (std::size_t i = 0; i < un; ++i) {
-      x[i] += alpha * p.data()[i];
-      r[i] -= alpha * q[i];
-      rr += r[i] * r[i];
+#pragma omp parallel for schedule(static) reduction(+ : rr) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) {
+      xd[i] += alpha * pp[i];
+      rd[i] -= alpha * qd[i];
+      rr += rd[i] * rd[i];
     }
     ++it;
     if (!std::isfinite(rr)) {
@@ -459,13 +532,12 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     if (rr <= threshold) break;
-    mg.precondition(s, r.data(), zv.data(), work, q.data());
-    double rz_new = 0.0;
-    for (std::size_t i = 0; i < un; ++i) rz_new += r[i] * zv[i];
+    const double rz_new = mg.precondition(s, rd, zv.data(), work);
     const double beta = rz_new / rz;
     rz = rz_new;
     if (!(rz > 0.0)) break;
-    for (std::size_t i = 0; i < un; ++i) p.data()[i] = zv[i] + beta * p.data()[i];
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) pp[i] = zd[i] + beta * pp[i];
   }
   return it;
 }
@@ -637,14 +709,16 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
 
   // ---- Weights, system, energy.
   std::vector<double> wu_w(un, 0.5), wv_w(un, 0.5);
-  s.wr.assign(un, 0.0);
+  s.wr.assign(un, 0.0f);
   s.gr.assign(un, 0.0);
-  s.wd.assign(un, 0.0);
+  s.wd.assign(un, 0.0f);
   s.gd.assign(un, 0.0);
-  s.wl.assign(un, 0.0);
-  s.wu.assign(un, 0.0);
+  s.wl.assign(un, 0.0f);
+  s.wu.assign(un, 0.0f);
   s.diag.assign(un, 0.0);
-  s.inv_diag.assign(un, 0.0);
+  s.inv_diag.assign(un, 0.0f);
+  s.lambda_f.resize(un);
+  for (std::size_t i = 0; i < un; ++i) s.lambda_f[i] = static_cast<float>(s.lambda[i]);
   std::vector<double> b(un, 0.0);
 
   const auto build = [&] {
@@ -654,20 +728,20 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       if (g.has_right[ui]) {
         const double a = wu_w[ui] * sq[ui];
         const double c = (1.0 - wu_w[ui + 1]) * sq[ui + 1];
-        s.wr[ui] = a + c;
+        s.wr[ui] = static_cast<float>(a + c);
         s.gr[ui] = a * gu[ui] + c * gu[ui + 1];
       } else {
-        s.wr[ui] = 0.0;
+        s.wr[ui] = 0.0f;
         s.gr[ui] = 0.0;
       }
       if (g.has_down[ui]) {
         const auto j = static_cast<std::size_t>(g.down[ui]);
         const double a = wv_w[ui] * sq[ui];
         const double c = (1.0 - wv_w[j]) * sq[j];
-        s.wd[ui] = a + c;
+        s.wd[ui] = static_cast<float>(a + c);
         s.gd[ui] = a * gv[ui] + c * gv[j];
       } else {
-        s.wd[ui] = 0.0;
+        s.wd[ui] = 0.0f;
         s.gd[ui] = 0.0;
       }
     }
@@ -679,11 +753,11 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       const auto u = static_cast<std::size_t>(g.up[ui]);
       const double wu = g.has_up[ui] ? s.wd[u] : 0.0;
       const double gup = g.has_up[ui] ? s.gd[u] : 0.0;
-      s.wl[ui] = wl;
-      s.wu[ui] = wu;
-      const double d = s.wr[ui] + wl + s.wd[ui] + wu + s.lambda[ui];
+      s.wl[ui] = static_cast<float>(wl);
+      s.wu[ui] = static_cast<float>(wu);
+      const double d = static_cast<double>(s.wr[ui]) + wl + s.wd[ui] + wu + s.lambda[ui];
       s.diag[ui] = d;
-      s.inv_diag[ui] = d > 0.0 ? 1.0 / d : 0.0;
+      s.inv_diag[ui] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;
       b[ui] = s.lambda[ui] * prior[ui] + gl - s.gr[ui] + gup - s.gd[ui];
     }
   };

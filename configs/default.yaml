@@ -1,0 +1,77 @@
+# elevate3d refine configuration. Every key with its default; see DESIGN.md for the
+# sources. Override on the command line with --set section.key=value.
+
+run:
+  backend: builtin  # builtin: model backend (DESIGN.md section 8); builtin needs no weights
+  seed: 0  # int: seed of every random draw (DESIGN.md section 2, randomness)
+  prompt: ""  # string: object description appended to the fixed prompt (DESIGN.md 5)
+  resolution: 512  # int: pixels per view; the paper uses 1024, builtin defaults to 512
+  device: "cpu"  # string: reserved for served backends (builtin runs on the CPU)
+  method: hfs  # hfs|sdedit|nc-sdedit: texture sampler: HFS-SDEdit (paper) or the SDEdit / NC-SDEdit baselines
+  texture_only: false  # bool: ablation: no geometry step; the output keeps the input's UVs
+  geometry_only: false  # bool: ablation: the refined image is replaced by the render
+  depth_prior: true  # bool: false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)
+  max_views: 0  # int: stop after this many refined views; 0: when the planner stops
+
+views:
+  candidates: 100  # int: candidate pool drawn uniformly on the sphere (authors: 100)
+  stop_score: 0.02  # float: greedy planning stops when every candidate scores below
+  scoring_resolution: 256  # int: pixels per side when scoring candidates (cheap re-scoring)
+  tau: 0.5  # float: refinement mask: seen-cosine below τ (authors: 0.5)
+  min_seen_cosine: 0.3  # float: seen-cosine counts a view only where its cosine is at least this
+  close: 5  # int: side of the mask's morphological close (authors: 5)
+  dilate: 5  # int: side of the mask's dilation (authors: 5)
+  depth_tolerance: 0.001  # float: visibility depth test tolerance, fraction of the box diagonal
+  significant: 0.5  # float: score ≥ this: significant (full texture + geometry)
+  minor: 0.1  # float: score > this: minor (texture inside the mask + geometry)
+  negligible: 0.02  # float: score > this: negligible (SDEdit inside the mask); else skip
+  negligible_strength: 0.4  # float: SDEdit strength of negligible views (authors: 0.4)
+
+sampler:
+  steps: backend  # int or backend: Euler steps N (paper: 30)
+  strength: backend  # float or backend: SDEdit strength (paper: t_s = 29 of 30; builtin: 0.5)
+  swap_until: backend  # int or backend: HFS swap while N − i > this (paper: t_stop = 18)
+  filter_sigma: backend  # float or backend: HFS Gaussian σ in latent pixels at latent height 128 (paper: 4)
+  blend_until_step: backend  # int or backend: last masked-blend step (authors: 25)
+  time_shift: backend  # bool or backend: FLUX's resolution-dependent time shift (builtin: off)
+
+normals:
+  relief_strength: 4  # float: luminance relief: pixels of height per unit of luma
+  relief_sigma_fine: 0.8  # float: luminance relief: band-pass lower scale (pixels)
+  relief_sigma_coarse: 6  # float: luminance relief: band-pass upper scale (pixels)
+
+geometry:
+  l0_lambda: 0.25  # float: L0 smoothing λ of the base normals (supplementary A.3: 0.25)
+  l0_kappa: 2  # float: L0 smoothing β growth κ (Xu et al.: 2)
+  l0_beta_max: 1e+05  # float: L0 smoothing last β (1e5)
+  blend: udn  # udn|rnm|whiteout: detail-normal blending (paper: UDN)
+  bini_k: 1  # float: BiNI sigmoid sharpness k (authors: 1; BiNI: 2)
+  lambda1: 0.008  # float: depth-prior weight λ1 on the foreground (eq. 1; authors: 0.008)
+  lambda2: 0.1  # float: extra prior weight λ2 outside the refinement mask (authors: 0.1)
+  cg_tolerance: 0.001  # float: BiNI inner CG relative tolerance (1e-3)
+  outer_tolerance: 1e-05  # float: BiNI stop on relative energy change below (1e-5)
+  max_outer_iterations: 150  # int: BiNI outer iteration cap (BiNI: 150)
+  filter_low: 0.4  # float: reliability filter: least kept bilateral weight (0.4)
+  filter_high: 0.6  # float: reliability filter: largest kept bilateral weight (0.6)
+  filter_erosion: 3  # int: reliability filter: erosion side, odd (3)
+
+fusion:
+  frontal_cosine: 0.1  # float: faces seen with |n·d| at least this are replaced (0.1)
+  min_island_fraction: 0.05  # float: patch islands below this fraction of the diagonal dropped (0.05)
+  merge_distance: 1e-06  # float: merge vertices closer than this fraction of the diagonal (1e-6)
+  min_component_fraction: 0.01  # float: drop components with fewer than this fraction of faces (0.01)
+  points: 1000000  # int: oriented points sampled for Poisson (1M)
+  octree_depth: 9  # int: screened Poisson octree depth (9)
+  density_trim: 0  # float: trim vertices below this density quantile (0: off, as the authors)
+
+texture:
+  cos_low: 0.3  # float: projection weight smoothstep lower edge (0.3)
+  cos_high: 1  # float: projection weight smoothstep upper edge (1)
+  unrefined_weight: 1e-08  # float: weight factor of views not refined yet (1e-8)
+  depth_tolerance_pixels: 2  # float: projection occlusion tolerance in pixels of the view
+
+export:
+  faces: 100000  # int: decimate the result to at most this many faces (100k)
+  resolution: 4096  # int: baked texture size (4096)
+  gutter: 4  # int: atlas gutter in texels (4)
+  padding_passes: 100  # int: 8-neighbour dilation passes into the gutter (100)

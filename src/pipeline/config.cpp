@@ -1,0 +1,505 @@
+#include "pipeline/config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <sstream>
+#include <type_traits>
+
+#include "core/error.hpp"
+
+namespace e3d {
+namespace {
+
+[[noreturn]] void bad_value(const std::string& key, const std::string& value,
+                            const std::string& expected) {
+  throw InputError("config key '" + key + "' = '" + value + "': expected " + expected);
+}
+
+double parse_float(const std::string& key, const std::string& text, double lo, double hi) {
+  double v = 0.0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || !std::isfinite(v)) bad_value(key, text, "a finite number");
+  if (v < lo || v > hi) {
+    std::ostringstream range;
+    range << "a number in [" << lo << ", " << hi << "]";
+    bad_value(key, text, range.str());
+  }
+  return v;
+}
+
+std::int64_t parse_integer(const std::string& key, const std::string& text, std::int64_t lo,
+                           std::int64_t hi) {
+  std::int64_t v = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end) bad_value(key, text, "an integer");
+  if (v < lo || v > hi) {
+    bad_value(key, text, "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+  return v;
+}
+
+bool parse_bool(const std::string& key, const std::string& text) {
+  std::string t = text;
+  std::transform(t.begin(), t.end(), t.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (t == "true" || t == "yes" || t == "on" || t == "1") return true;
+  if (t == "false" || t == "no" || t == "off" || t == "0") return false;
+  bad_value(key, text, "true or false");
+}
+
+std::string format_float(double v) {
+  std::ostringstream s;
+  s.precision(std::numeric_limits<double>::max_digits10);
+  s << v;
+  // Shortest text that reads back to the same double.
+  for (int p = 1; p <= 17; ++p) {
+    std::ostringstream t;
+    t.precision(p);
+    t << v;
+    if (std::stod(t.str()) == v) return t.str();
+  }
+  return s.str();
+}
+
+bool is_unset(const std::string& text) {
+  return text == "backend" || text == "~" || text == "null" || text.empty();
+}
+
+struct Entry {
+  ConfigKey info;
+  std::function<std::string(const RefineConfig&)> get;
+  std::function<void(RefineConfig&, const std::string&)> set;
+};
+
+using Config = RefineConfig;
+
+template <class Access>
+Entry float_entry(std::string key, Access access, double lo, double hi, std::string doc) {
+  Entry e{{key, "float", std::move(doc)}, {}, {}};
+  e.get = [access](const Config& c) { return format_float(access(const_cast<Config&>(c))); };
+  e.set = [access, key, lo, hi](Config& c, const std::string& v) {
+    access(c) = parse_float(key, v, lo, hi);
+  };
+  return e;
+}
+
+template <class Access>
+Entry int_entry(std::string key, Access access, std::int64_t lo, std::int64_t hi,
+                std::string doc) {
+  Entry e{{key, "int", std::move(doc)}, {}, {}};
+  e.get = [access](const Config& c) { return std::to_string(access(const_cast<Config&>(c))); };
+  e.set = [access, key, lo, hi](Config& c, const std::string& v) {
+    using T = std::remove_reference_t<decltype(access(c))>;
+    access(c) = static_cast<T>(parse_integer(key, v, lo, hi));
+  };
+  return e;
+}
+
+template <class Access>
+Entry bool_entry(std::string key, Access access, std::string doc) {
+  Entry e{{key, "bool", std::move(doc)}, {}, {}};
+  e.get = [access](const Config& c) {
+    return std::string(access(const_cast<Config&>(c)) ? "true" : "false");
+  };
+  e.set = [access, key](Config& c, const std::string& v) { access(c) = parse_bool(key, v); };
+  return e;
+}
+
+template <class Access>
+Entry string_entry(std::string key, Access access, std::string doc) {
+  Entry e{{key, "string", std::move(doc)}, {}, {}};
+  e.get = [access](const Config& c) { return access(const_cast<Config&>(c)); };
+  e.set = [access](Config& c, const std::string& v) { access(c) = v; };
+  return e;
+}
+
+template <class Access>
+Entry choice_entry(std::string key, Access access, std::vector<std::string> choices,
+                   std::string doc) {
+  std::string type;
+  for (const auto& ch : choices) type += (type.empty() ? "" : "|") + ch;
+  Entry e{{key, type, std::move(doc)}, {}, {}};
+  e.get = [access](const Config& c) { return access(const_cast<Config&>(c)); };
+  e.set = [access, key, choices, type](Config& c, const std::string& v) {
+    if (std::find(choices.begin(), choices.end(), v) == choices.end()) {
+      bad_value(key, v, "one of " + type);
+    }
+    access(c) = v;
+  };
+  return e;
+}
+
+// Optional sampler values: "backend" (unset) or a value.
+template <class Access, class Parse, class Format>
+Entry optional_entry(std::string key, std::string type, Access access, Parse parse, Format format,
+                     std::string doc) {
+  Entry e{{key, type + " or backend", std::move(doc)}, {}, {}};
+  e.get = [access, format](const Config& c) {
+    const auto& o = access(const_cast<Config&>(c));
+    return o ? format(*o) : std::string("backend");
+  };
+  e.set = [access, parse](Config& c, const std::string& v) {
+    if (is_unset(v)) {
+      access(c).reset();
+    } else {
+      access(c) = parse(v);
+    }
+  };
+  return e;
+}
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr std::int64_t kIntMax = std::numeric_limits<int>::max();
+
+std::vector<Entry> make_entries() {
+  std::vector<Entry> t;
+  // ---- run
+  t.push_back(choice_entry("run.backend", [](Config& c) -> auto& { return c.run.backend; },
+                           {"builtin"},
+                           "model backend (DESIGN.md section 8); builtin needs no weights"));
+  t.push_back(int_entry("run.seed", [](Config& c) -> auto& { return c.run.seed; }, 0,
+                        std::numeric_limits<std::int64_t>::max(),
+                        "seed of every random draw (DESIGN.md section 2, randomness)"));
+  t.push_back(string_entry("run.prompt", [](Config& c) -> auto& { return c.run.prompt; },
+                           "object description appended to the fixed prompt (DESIGN.md 5)"));
+  t.push_back(int_entry("run.resolution", [](Config& c) -> auto& { return c.run.resolution; }, 32,
+                        4096, "pixels per view; the paper uses 1024, builtin defaults to 512"));
+  t.push_back(string_entry("run.device", [](Config& c) -> auto& { return c.run.device; },
+                           "reserved for served backends (builtin runs on the CPU)"));
+  t.push_back(choice_entry("run.method", [](Config& c) -> auto& { return c.run.method; },
+                           {"hfs", "sdedit", "nc-sdedit"},
+                           "texture sampler: HFS-SDEdit (paper) or the SDEdit / NC-SDEdit baselines"));
+  t.push_back(bool_entry("run.texture_only", [](Config& c) -> auto& { return c.run.texture_only; },
+                         "ablation: no geometry step; the output keeps the input's UVs"));
+  t.push_back(bool_entry("run.geometry_only",
+                         [](Config& c) -> auto& { return c.run.geometry_only; },
+                         "ablation: the refined image is replaced by the render"));
+  t.push_back(bool_entry("run.depth_prior", [](Config& c) -> auto& { return c.run.depth_prior; },
+                         "false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)"));
+  t.push_back(int_entry("run.max_views", [](Config& c) -> auto& { return c.run.max_views; }, 0,
+                        kIntMax, "stop after this many refined views; 0: when the planner stops"));
+  // ---- views (DESIGN.md section 4; supplementary A.3)
+  t.push_back(int_entry("views.candidates", [](Config& c) -> auto& { return c.views.candidates; },
+                        0, 100000, "candidate pool drawn uniformly on the sphere (authors: 100)"));
+  t.push_back(float_entry("views.stop_score", [](Config& c) -> auto& { return c.views.stop_score; },
+                          0.0, 1.0, "greedy planning stops when every candidate scores below"));
+  t.push_back(int_entry("views.scoring_resolution",
+                        [](Config& c) -> auto& { return c.views.scoring_resolution; }, 16, 4096,
+                        "pixels per side when scoring candidates (cheap re-scoring)"));
+  t.push_back(float_entry("views.tau", [](Config& c) -> auto& { return c.views.tau; }, 0.0, 1.0,
+                          "refinement mask: seen-cosine below τ (authors: 0.5)"));
+  t.push_back(float_entry("views.min_seen_cosine",
+                          [](Config& c) -> auto& { return c.views.min_seen_cosine; }, 0.0, 1.0,
+                          "seen-cosine counts a view only where its cosine is at least this"));
+  t.push_back(int_entry("views.close", [](Config& c) -> auto& { return c.views.close; }, 1, 99,
+                        "side of the mask's morphological close (authors: 5)"));
+  t.push_back(int_entry("views.dilate", [](Config& c) -> auto& { return c.views.dilate; }, 1, 99,
+                        "side of the mask's dilation (authors: 5)"));
+  t.push_back(float_entry("views.depth_tolerance",
+                          [](Config& c) -> auto& { return c.views.depth_tolerance; }, 0.0, 1.0,
+                          "visibility depth test tolerance, fraction of the box diagonal"));
+  t.push_back(float_entry("views.significant",
+                          [](Config& c) -> auto& { return c.views.significant; }, 0.0, 1.0,
+                          "score ≥ this: significant (full texture + geometry)"));
+  t.push_back(float_entry("views.minor", [](Config& c) -> auto& { return c.views.minor; }, 0.0,
+                          1.0, "score > this: minor (texture inside the mask + geometry)"));
+  t.push_back(float_entry("views.negligible",
+                          [](Config& c) -> auto& { return c.views.negligible; }, 0.0, 1.0,
+                          "score > this: negligible (SDEdit inside the mask); else skip"));
+  t.push_back(float_entry("views.negligible_strength",
+                          [](Config& c) -> auto& { return c.views.negligible_strength; }, 0.0, 1.0,
+                          "SDEdit strength of negligible views (authors: 0.4)"));
+  // ---- sampler (DESIGN.md section 5); unset: the backend's defaults
+  const auto parse_int = [](const std::string& key, std::int64_t lo, std::int64_t hi) {
+    return [key, lo, hi](const std::string& v) { return static_cast<int>(parse_integer(key, v, lo, hi)); };
+  };
+  const auto parse_flt = [](const std::string& key, double lo, double hi) {
+    return [key, lo, hi](const std::string& v) { return parse_float(key, v, lo, hi); };
+  };
+  const auto fmt_int = [](int v) { return std::to_string(v); };
+  const auto fmt_flt = [](double v) { return format_float(v); };
+  t.push_back(optional_entry("sampler.steps", "int",
+                             [](Config& c) -> auto& { return c.sampler.steps; },
+                             parse_int("sampler.steps", 1, 1000), fmt_int,
+                             "Euler steps N (paper: 30)"));
+  t.push_back(optional_entry("sampler.strength", "float",
+                             [](Config& c) -> auto& { return c.sampler.strength; },
+                             parse_flt("sampler.strength", 1e-6, 1.0), fmt_flt,
+                             "SDEdit strength (paper: t_s = 29 of 30; builtin: 0.5)"));
+  t.push_back(optional_entry("sampler.swap_until", "int",
+                             [](Config& c) -> auto& { return c.sampler.swap_until; },
+                             parse_int("sampler.swap_until", 0, 1000), fmt_int,
+                             "HFS swap while N − i > this (paper: t_stop = 18)"));
+  t.push_back(optional_entry("sampler.filter_sigma", "float",
+                             [](Config& c) -> auto& { return c.sampler.filter_sigma; },
+                             parse_flt("sampler.filter_sigma", 1e-6, 1e6), fmt_flt,
+                             "HFS Gaussian σ in latent pixels at latent height 128 (paper: 4)"));
+  t.push_back(optional_entry("sampler.blend_until_step", "int",
+                             [](Config& c) -> auto& { return c.sampler.blend_until_step; },
+                             parse_int("sampler.blend_until_step", 0, 1000), fmt_int,
+                             "last masked-blend step (authors: 25)"));
+  t.push_back(optional_entry(
+      "sampler.time_shift", "bool", [](Config& c) -> auto& { return c.sampler.time_shift; },
+      [](const std::string& v) { return parse_bool("sampler.time_shift", v); },
+      [](bool v) { return std::string(v ? "true" : "false"); },
+      "FLUX's resolution-dependent time shift (builtin: off)"));
+  // ---- normals (built-in luminance-relief predictor)
+  t.push_back(float_entry("normals.relief_strength",
+                          [](Config& c) -> auto& { return c.normals.relief_strength; }, 0.0, 1e4,
+                          "luminance relief: pixels of height per unit of luma"));
+  t.push_back(float_entry("normals.relief_sigma_fine",
+                          [](Config& c) -> auto& { return c.normals.relief_sigma_fine; }, 0.0,
+                          1e3, "luminance relief: band-pass lower scale (pixels)"));
+  t.push_back(float_entry("normals.relief_sigma_coarse",
+                          [](Config& c) -> auto& { return c.normals.relief_sigma_coarse; }, 1e-3,
+                          1e4, "luminance relief: band-pass upper scale (pixels)"));
+  // ---- geometry (DESIGN.md section 6)
+  t.push_back(float_entry("geometry.l0_lambda",
+                          [](Config& c) -> auto& { return c.geometry.l0_lambda; }, 0.0, 1e6,
+                          "L0 smoothing λ of the base normals (supplementary A.3: 0.25)"));
+  t.push_back(float_entry("geometry.l0_kappa",
+                          [](Config& c) -> auto& { return c.geometry.l0_kappa; }, 1.0001, 100.0,
+                          "L0 smoothing β growth κ (Xu et al.: 2)"));
+  t.push_back(float_entry("geometry.l0_beta_max",
+                          [](Config& c) -> auto& { return c.geometry.l0_beta_max; }, 1e-6, 1e12,
+                          "L0 smoothing last β (1e5)"));
+  t.push_back(choice_entry("geometry.blend", [](Config& c) -> auto& { return c.geometry.blend; },
+                           {"udn", "rnm", "whiteout"},
+                           "detail-normal blending (paper: UDN)"));
+  t.push_back(float_entry("geometry.bini_k", [](Config& c) -> auto& { return c.geometry.bini_k; },
+                          1e-6, 1e3, "BiNI sigmoid sharpness k (authors: 1; BiNI: 2)"));
+  t.push_back(float_entry("geometry.lambda1",
+                          [](Config& c) -> auto& { return c.geometry.lambda1; }, 0.0, 1e6,
+                          "depth-prior weight λ1 on the foreground (eq. 1; authors: 0.008)"));
+  t.push_back(float_entry("geometry.lambda2",
+                          [](Config& c) -> auto& { return c.geometry.lambda2; }, 0.0, 1e6,
+                          "extra prior weight λ2 outside the refinement mask (authors: 0.1)"));
+  t.push_back(float_entry("geometry.cg_tolerance",
+                          [](Config& c) -> auto& { return c.geometry.cg_tolerance; }, 1e-12, 1.0,
+                          "BiNI inner CG relative tolerance (1e-3)"));
+  t.push_back(float_entry("geometry.outer_tolerance",
+                          [](Config& c) -> auto& { return c.geometry.outer_tolerance; }, 0.0, 1.0,
+                          "BiNI stop on relative energy change below (1e-5)"));
+  t.push_back(int_entry("geometry.max_outer_iterations",
+                        [](Config& c) -> auto& { return c.geometry.max_outer_iterations; }, 1,
+                        100000, "BiNI outer iteration cap (BiNI: 150)"));
+  t.push_back(float_entry("geometry.filter_low",
+                          [](Config& c) -> auto& { return c.geometry.filter_low; }, 0.0, 1.0,
+                          "reliability filter: least kept bilateral weight (0.4)"));
+  t.push_back(float_entry("geometry.filter_high",
+                          [](Config& c) -> auto& { return c.geometry.filter_high; }, 0.0, 1.0,
+                          "reliability filter: largest kept bilateral weight (0.6)"));
+  t.push_back(int_entry("geometry.filter_erosion",
+                        [](Config& c) -> auto& { return c.geometry.filter_erosion; }, 1, 99,
+                        "reliability filter: erosion side, odd (3)"));
+  // ---- fusion (DESIGN.md section 6)
+  t.push_back(float_entry("fusion.frontal_cosine",
+                          [](Config& c) -> auto& { return c.fusion.frontal_cosine; }, 0.0, 1.0,
+                          "faces seen with |n·d| at least this are replaced (0.1)"));
+  t.push_back(float_entry("fusion.min_island_fraction",
+                          [](Config& c) -> auto& { return c.fusion.min_island_fraction; }, 0.0,
+                          1.0, "patch islands below this fraction of the diagonal dropped (0.05)"));
+  t.push_back(float_entry("fusion.merge_distance",
+                          [](Config& c) -> auto& { return c.fusion.merge_distance; }, 0.0, 1.0,
+                          "merge vertices closer than this fraction of the diagonal (1e-6)"));
+  t.push_back(float_entry("fusion.min_component_fraction",
+                          [](Config& c) -> auto& { return c.fusion.min_component_fraction; }, 0.0,
+                          1.0, "drop components with fewer than this fraction of faces (0.01)"));
+  t.push_back(int_entry("fusion.points", [](Config& c) -> auto& { return c.fusion.points; }, 10,
+                        100'000'000, "oriented points sampled for Poisson (1M)"));
+  t.push_back(int_entry("fusion.octree_depth",
+                        [](Config& c) -> auto& { return c.fusion.octree_depth; }, 1, 14,
+                        "screened Poisson octree depth (9)"));
+  t.push_back(float_entry("fusion.density_trim",
+                          [](Config& c) -> auto& { return c.fusion.density_trim; }, 0.0, 1.0,
+                          "trim vertices below this density quantile (0: off, as the authors)"));
+  // ---- texture (DESIGN.md section 7)
+  t.push_back(float_entry("texture.cos_low", [](Config& c) -> auto& { return c.texture.cos_low; },
+                          -1.0, 1.0, "projection weight smoothstep lower edge (0.3)"));
+  t.push_back(float_entry("texture.cos_high",
+                          [](Config& c) -> auto& { return c.texture.cos_high; }, -1.0, 1.0,
+                          "projection weight smoothstep upper edge (1)"));
+  t.push_back(float_entry("texture.unrefined_weight",
+                          [](Config& c) -> auto& { return c.texture.unrefined_weight; }, 0.0, 1.0,
+                          "weight factor of views not refined yet (1e-8)"));
+  t.push_back(float_entry("texture.depth_tolerance_pixels",
+                          [](Config& c) -> auto& { return c.texture.depth_tolerance_pixels; },
+                          0.0, 1e4, "projection occlusion tolerance in pixels of the view"));
+  // ---- export (DESIGN.md section 7)
+  t.push_back(int_entry("export.faces", [](Config& c) -> auto& { return c.output.faces; }, 4,
+                        100'000'000, "decimate the result to at most this many faces (100k)"));
+  t.push_back(int_entry("export.resolution",
+                        [](Config& c) -> auto& { return c.output.resolution; }, 16, 16384,
+                        "baked texture size (4096)"));
+  t.push_back(int_entry("export.gutter", [](Config& c) -> auto& { return c.output.gutter; }, 0,
+                        64, "atlas gutter in texels (4)"));
+  t.push_back(int_entry("export.padding_passes",
+                        [](Config& c) -> auto& { return c.output.padding_passes; }, 0, 10000,
+                        "8-neighbour dilation passes into the gutter (100)"));
+  return t;
+}
+
+const std::vector<Entry>& entries() {
+  static const std::vector<Entry> table = make_entries();
+  return table;
+}
+
+// Levenshtein distance, for "did you mean" in the unknown-key message.
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1])});
+    }
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+const Entry& find_entry(const std::string& key) {
+  const auto& t = entries();
+  for (const auto& e : t) {
+    if (e.info.key == key) return e;
+  }
+  const Entry* best = &t.front();
+  std::size_t best_d = std::numeric_limits<std::size_t>::max();
+  for (const auto& e : t) {
+    const std::size_t d = edit_distance(key, e.info.key);
+    if (d < best_d) {
+      best_d = d;
+      best = &e;
+    }
+  }
+  throw InputError("unknown config key '" + key + "' (did you mean '" + best->info.key +
+                   "'? configs/default.yaml lists every key)");
+}
+
+std::string section_of(const std::string& key) { return key.substr(0, key.find('.')); }
+
+}  // namespace
+
+const std::vector<ConfigKey>& config_keys() {
+  static const std::vector<ConfigKey> keys = [] {
+    std::vector<ConfigKey> k;
+    for (const auto& e : entries()) k.push_back(e.info);
+    return k;
+  }();
+  return keys;
+}
+
+std::string config_value(const RefineConfig& config, const std::string& key) {
+  return find_entry(key).get(config);
+}
+
+void set_config_value(RefineConfig& config, const std::string& key, const std::string& value) {
+  find_entry(key).set(config, value);
+}
+
+void apply_override(RefineConfig& config, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw InputError("--set '" + assignment + "': expected key=value, e.g. --set views.tau=0.4");
+  }
+  set_config_value(config, assignment.substr(0, eq), assignment.substr(eq + 1));
+}
+
+RefineConfig parse_config_yaml(const std::string& text, RefineConfig base) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw InputError("config YAML: " + std::string(e.what()));
+  }
+  if (!root || root.IsNull()) return base;
+  if (!root.IsMap()) throw InputError("config YAML: the top level must be a map of sections");
+  for (const auto& section : root) {
+    const std::string name = section.first.as<std::string>();
+    if (!section.second.IsMap()) {
+      throw InputError("config YAML: section '" + name + "' must be a map of keys");
+    }
+    for (const auto& kv : section.second) {
+      const std::string key = name + "." + kv.first.as<std::string>();
+      if (!kv.second.IsScalar() && !kv.second.IsNull()) {
+        throw InputError("config key '" + key + "' must have a single value");
+      }
+      set_config_value(base, key, kv.second.IsNull() ? std::string() : kv.second.Scalar());
+    }
+  }
+  validate_config(base);
+  return base;
+}
+
+void load_config(RefineConfig& config, const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot read the config file '" + path.string() + "'");
+  std::ostringstream text;
+  text << in.rdbuf();
+  try {
+    config = parse_config_yaml(text.str(), config);
+  } catch (const InputError& e) {
+    throw InputError(path.string() + ": " + e.what());
+  }
+}
+
+std::string config_to_yaml(const RefineConfig& config) {
+  std::ostringstream out;
+  out << "# elevate3d refine configuration. Every key with its default; see DESIGN.md for the\n"
+         "# sources. Override on the command line with --set section.key=value.\n";
+  std::string current;
+  for (const auto& e : entries()) {
+    const std::string section = section_of(e.info.key);
+    if (section != current) {
+      out << "\n" << section << ":\n";
+      current = section;
+    }
+    const std::string name = e.info.key.substr(section.size() + 1);
+    std::string value = e.get(config);
+    if (e.info.type == "string") {
+      // Quote strings so that YAML keeps them as text (an empty prompt, "yes", "1").
+      std::string q = "\"";
+      for (const char ch : value) {
+        if (ch == '"' || ch == '\\') q += '\\';
+        q += ch;
+      }
+      value = q + "\"";
+    }
+    out << "  " << name << ": " << value << "  # " << e.info.type << ": " << e.info.doc << "\n";
+  }
+  return out.str();
+}
+
+std::string default_config_yaml() { return config_to_yaml(RefineConfig{}); }
+
+void validate_config(const RefineConfig& c) {
+  if (c.run.texture_only && c.run.geometry_only) {
+    throw InputError("config: run.texture_only and run.geometry_only exclude each other");
+  }
+  if (!(c.views.negligible <= c.views.minor && c.views.minor <= c.views.significant)) {
+    throw InputError("config: views.negligible ≤ views.minor ≤ views.significant must hold");
+  }
+  if (c.geometry.filter_low > c.geometry.filter_high) {
+    throw InputError("config: geometry.filter_low must not exceed geometry.filter_high");
+  }
+  if (c.geometry.filter_erosion % 2 == 0 || c.views.close % 2 == 0 || c.views.dilate % 2 == 0) {
+    throw InputError(
+        "config: geometry.filter_erosion, views.close and views.dilate must be odd sizes");
+  }
+  if (c.texture.cos_low >= c.texture.cos_high) {
+    throw InputError("config: texture.cos_low must be below texture.cos_high");
+  }
+  if (c.run.resolution % 16 != 0) {
+    throw InputError("config: run.resolution = " + std::to_string(c.run.resolution) +
+                     " must be a multiple of 16");
+  }
+}
+
+}  // namespace e3d

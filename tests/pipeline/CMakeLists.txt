@@ -1,0 +1,6 @@
+e3d_add_test(test_config
+  SOURCES config_test.cpp
+  LIBS elevate3d_pipeline)
+target_compile_definitions(test_config PRIVATE
+  E3D_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs"
+  E3D_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}")

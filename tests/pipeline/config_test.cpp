@@ -1,0 +1,126 @@
+#include "pipeline/config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "core/error.hpp"
+
+namespace e3d {
+namespace {
+
+std::string read_text(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+bool message_contains(const std::function<void()>& f, const std::string& needle) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return std::string(e.what()).find(needle) != std::string::npos;
+  }
+  return false;
+}
+
+TEST(Config, DefaultsAreDesignValues) {
+  const RefineConfig c;
+  EXPECT_EQ(config_value(c, "views.tau"), "0.5");
+  EXPECT_EQ(config_value(c, "geometry.lambda1"), "0.008");
+  EXPECT_EQ(config_value(c, "geometry.lambda2"), "0.1");
+  EXPECT_EQ(config_value(c, "fusion.octree_depth"), "9");
+  EXPECT_EQ(config_value(c, "fusion.points"), "1000000");
+  EXPECT_EQ(config_value(c, "export.faces"), "100000");
+  EXPECT_EQ(config_value(c, "texture.unrefined_weight"), "1e-08");
+  EXPECT_EQ(config_value(c, "sampler.strength"), "backend");
+  EXPECT_EQ(config_value(c, "run.resolution"), "512");
+}
+
+TEST(Config, KeysAreUniqueAndDocumented) {
+  std::set<std::string> seen;
+  for (const auto& k : config_keys()) {
+    EXPECT_TRUE(seen.insert(k.key).second) << k.key;
+    EXPECT_NE(k.key.find('.'), std::string::npos) << k.key;
+    EXPECT_FALSE(k.doc.empty()) << k.key;
+  }
+  EXPECT_GT(seen.size(), 50u);
+}
+
+// configs/default.yaml is the generated text; regenerate it from the .expected file this test
+// writes when they differ.
+TEST(Config, RepositoryDefaultFileIsCurrent) {
+  const std::string expected = default_config_yaml();
+  const std::string actual = read_text(std::filesystem::path(E3D_CONFIGS_DIR) / "default.yaml");
+  if (actual != expected) {
+    const auto out = std::filesystem::path(E3D_BINARY_DIR) / "default.yaml.expected";
+    std::ofstream(out, std::ios::binary) << expected;
+    ADD_FAILURE() << "configs/default.yaml is out of date: cp " << out << " configs/default.yaml";
+  }
+}
+
+TEST(Config, YamlRoundTripKeepsEveryValue) {
+  RefineConfig c;
+  apply_override(c, "views.tau=0.35");
+  apply_override(c, "run.prompt=a \"red\" cow: spotted");
+  apply_override(c, "sampler.strength=0.7");
+  apply_override(c, "run.seed=18446744073709551");
+  apply_override(c, "geometry.blend=rnm");
+  apply_override(c, "run.depth_prior=no");
+  const RefineConfig back = parse_config_yaml(config_to_yaml(c));
+  for (const auto& k : config_keys()) {
+    EXPECT_EQ(config_value(back, k.key), config_value(c, k.key)) << k.key;
+  }
+  EXPECT_DOUBLE_EQ(back.views.tau, 0.35);
+  EXPECT_EQ(back.run.prompt, "a \"red\" cow: spotted");
+  ASSERT_TRUE(back.sampler.strength.has_value());
+  EXPECT_DOUBLE_EQ(*back.sampler.strength, 0.7);
+  EXPECT_FALSE(back.run.depth_prior);
+  EXPECT_EQ(back.geometry.blend, "rnm");
+}
+
+TEST(Config, PartialFileKeepsOtherValues) {
+  const RefineConfig c = parse_config_yaml("views:\n  tau: 0.25\nfusion:\n  octree_depth: 8\n");
+  EXPECT_DOUBLE_EQ(c.views.tau, 0.25);
+  EXPECT_EQ(c.fusion.octree_depth, 8);
+  EXPECT_DOUBLE_EQ(c.geometry.lambda1, 0.008);
+  EXPECT_EQ(parse_config_yaml("").run.resolution, 512);
+}
+
+TEST(Config, OptionalBackToBackend) {
+  RefineConfig c;
+  apply_override(c, "sampler.steps=20");
+  ASSERT_TRUE(c.sampler.steps.has_value());
+  apply_override(c, "sampler.steps=backend");
+  EXPECT_FALSE(c.sampler.steps.has_value());
+}
+
+TEST(Config, BadInputNamesTheKey) {
+  RefineConfig c;
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "views.tua=0.4"); }, "views.tau"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "views.tau"); }, "key=value"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "views.tau=abc"); }, "finite number"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "views.tau=nan"); }, "finite number"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "views.tau=1.5"); }, "[0, 1]"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "fusion.points=1e6"); }, "integer"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "run.method=ddim"); }, "hfs|sdedit"));
+  EXPECT_TRUE(message_contains([&] { apply_override(c, "run.texture_only=maybe"); }, "true"));
+  EXPECT_THROW(parse_config_yaml("views: [1, 2"), InputError);
+  EXPECT_THROW(parse_config_yaml("views: 3"), InputError);
+  EXPECT_THROW(parse_config_yaml("- a\n- b\n"), InputError);
+  EXPECT_THROW(parse_config_yaml("views:\n  tau: [1, 2]\n"), InputError);
+  EXPECT_TRUE(message_contains(
+      [] { (void)parse_config_yaml("run:\n  texture_only: true\n  geometry_only: true\n"); },
+      "exclude"));
+  EXPECT_TRUE(
+      message_contains([] { (void)parse_config_yaml("run:\n  resolution: 500\n"); }, "multiple"));
+  RefineConfig d;
+  EXPECT_THROW(load_config(d, "/nonexistent/config.yaml"), IoError);
+}
+
+}  // namespace
+}  // namespace e3d

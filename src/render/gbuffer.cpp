@@ -8,6 +8,7 @@
 #include <exception>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "core/error.hpp"
@@ -131,6 +132,7 @@ struct MeshRenderer::Impl {
   std::vector<FaceRecord> records;      // F
   std::vector<float> corner_colors;     // F×9 or empty
   std::vector<MaterialInfo> materials;  // at least one
+  bool has_uvs = false;                 // RenderOptions::surface_color applies only without UVs
 
   std::mutex error_mutex;  // Embree reports errors through a callback, possibly from its threads
   std::string error;
@@ -161,7 +163,30 @@ struct MeshRenderer::Impl {
     for (int k = 0; k < 4; ++k) rgba[k] = m.factor[k];
   }
 
-  void render_tile(const RayFrame& frame, int x0, int y0, bool supersample, GBuffer& g) const;
+  // World-space unit normal of the side seen at corner weights (w0, w1, w2) of face f; face_n is
+  // Embree's unnormalized geometric normal of the hit, dir the ray direction.
+  [[nodiscard]] Eigen::Vector3f seen_normal(std::size_t f, float w0, float w1, float w2,
+                                            const Eigen::Vector3f& face_n,
+                                            const Eigen::Vector3f& dir) const {
+    const float* cn = records[f].normal;
+    Eigen::Vector3f n(w0 * cn[0] + w1 * cn[3] + w2 * cn[6], w0 * cn[1] + w1 * cn[4] + w2 * cn[7],
+                      w0 * cn[2] + w1 * cn[5] + w2 * cn[8]);
+    float len = n.norm();
+    if (!(len > 1e-12f)) {  // opposite corner normals cancel: use the face's normal
+      n = face_n;
+      len = n.norm();
+      if (!(len > 0.0f)) {  // degenerate face too: face the camera
+        n = -dir;
+        len = 1.0f;
+      }
+    }
+    n /= len;
+    if (face_n.dot(dir) > 0.0f) n = -n;  // back-facing: shade the side that is seen
+    return n;
+  }
+
+  void render_tile(const RayFrame& frame, int x0, int y0, bool supersample,
+                   const SurfaceColorSource* source, GBuffer& g) const;
   void throw_if_error(const char* what);
   static void on_error(void* user, RTCError code, const char* message);
 };
@@ -267,6 +292,7 @@ MeshRenderer::MeshRenderer(const Mesh& mesh) : impl_(std::make_unique<Impl>()) {
     }
   }
 
+  d.has_uvs = mesh.has_uvs();
   d.materials.resize(std::max<std::size_t>(mesh.materials.size(), 1));
   if (mesh.materials.empty() && mesh.has_colors())
     d.materials[0].source = ColorSource::kVertexColor;
@@ -329,8 +355,37 @@ MeshRenderer::~MeshRenderer() = default;
 MeshRenderer::MeshRenderer(MeshRenderer&&) noexcept = default;
 MeshRenderer& MeshRenderer::operator=(MeshRenderer&&) noexcept = default;
 
+namespace {
+
+// The hits of one tile whose colour comes from a SurfaceColorSource: gathered while the tile is
+// cast, coloured by one colors() call (a virtual call per pixel would cost more than the lookup of
+// a textured mesh), then written out. `pixel` is the tile-local index (y − y0)·kTile + (x − x0).
+struct SurfaceBatch {
+  std::vector<Eigen::Vector3f> points;
+  std::vector<Eigen::Vector3f> normals;
+  std::vector<Eigen::Vector4f> colors;
+  std::vector<int> pixel;
+
+  explicit SurfaceBatch(std::size_t capacity) {
+    points.reserve(capacity);
+    normals.reserve(capacity);
+    pixel.reserve(capacity);
+  }
+  void add(int tile_pixel, const Eigen::Vector3f& p, const Eigen::Vector3f& n) {
+    pixel.push_back(tile_pixel);
+    points.push_back(p);
+    normals.push_back(n);
+  }
+  void shade(const SurfaceColorSource& source) {
+    colors.resize(points.size());
+    source.colors(points, normals, colors);
+  }
+};
+
+}  // namespace
+
 void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool supersample,
-                                     GBuffer& g) const {
+                                     const SurfaceColorSource* source, GBuffer& g) const {
   const int w = g.camera.width;
   const int h = g.camera.height;
   const int x1 = std::min(w, x0 + kTile);
@@ -347,6 +402,9 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
   const Eigen::Matrix3f rot = frame.rotation;
   const Eigen::Vector3f dir = frame.dir_f;
   RTCScene rtc_scene = scene.get();
+  std::optional<SurfaceBatch> batch;
+  if (source != nullptr)
+    batch.emplace(static_cast<std::size_t>(kTile * kTile * (supersample ? 4 : 1)));
 
   Packet packet;
   for (int by = y0; by < y1; by += kPacket) {
@@ -392,30 +450,21 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
         depth[p] = t;
         fg[p] = 1.0f;
 
-        const float* cn = records[f].normal;
-        Eigen::Vector3f n(w0 * cn[0] + w1 * cn[3] + w2 * cn[6],
-                          w0 * cn[1] + w1 * cn[4] + w2 * cn[7],
-                          w0 * cn[2] + w1 * cn[5] + w2 * cn[8]);
         // Embree's geometric normal (P1 − P0) × (P2 − P0), unnormalized: the winding's front.
         const Eigen::Vector3f face_n(packet.rh.hit.Ng_x[l], packet.rh.hit.Ng_y[l],
                                      packet.rh.hit.Ng_z[l]);
-        float len = n.norm();
-        if (!(len > 1e-12f)) {  // opposite corner normals cancel: use the face's normal
-          n = face_n;
-          len = n.norm();
-          if (!(len > 0.0f)) {  // degenerate face too: face the camera
-            n = -dir;
-            len = 1.0f;
-          }
-        }
-        n /= len;
-        if (face_n.dot(dir) > 0.0f) n = -n;  // back-facing: shade the side that is seen
+        const Eigen::Vector3f n = seen_normal(f, w0, w1, w2, face_n, dir);
         const Eigen::Vector3f nv = rot * n;
         nrm[3 * p] = nv.x();
         nrm[3 * p + 1] = nv.y();
         nrm[3 * p + 2] = nv.z();
         cosine[p] = std::clamp(nv.z(), 0.0f, 1.0f);
-        if (!supersample) shade_color(f, w0, w1, w2, &col[4 * p]);
+        if (supersample) continue;
+        if (batch) {
+          batch->add((y - y0) * kTile + (x - x0), hit, n);
+        } else {
+          shade_color(f, w0, w1, w2, &col[4 * p]);
+        }
       }
       if (!supersample) continue;
 
@@ -440,12 +489,27 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
           const int pl = (qy + (l / 4) / 2) * kPacket + qx + (l % 4) / 2;  // the pixel's lane
           const float v1 = packet.rh.hit.u[l];
           const float v2 = packet.rh.hit.v[l];
+          if (batch) {
+            const double sx = bx + qx + 0.25 + 0.5 * (l % 4);
+            const double sy = by + qy + 0.25 + 0.5 * (l / 4);
+            const Eigen::Vector3f hit =
+                (frame.origin(sx, sy) + static_cast<double>(packet.rh.ray.tfar[l]) * frame.dir)
+                    .cast<float>();
+            const Eigen::Vector3f face_n(packet.rh.hit.Ng_x[l], packet.rh.hit.Ng_y[l],
+                                         packet.rh.hit.Ng_z[l]);
+            const int x = bx + pl % kPacket;
+            const int y = by + pl / kPacket;
+            batch->add((y - y0) * kTile + (x - x0), hit,
+                       seen_normal(packet.rh.hit.primID[l], 1.0f - v1 - v2, v1, v2, face_n, dir));
+            continue;
+          }
           float c[4];
           shade_color(packet.rh.hit.primID[l], 1.0f - v1 - v2, v1, v2, c);
           for (int k = 0; k < 3; ++k) rgb[pl][k] += c[3] * c[k];
           alpha[pl] += c[3];
         }
       }
+      if (batch) continue;  // averaged once the tile's sub-samples are coloured, below
       for (int l = 0; l < 16; ++l) {
         const int x = bx + l % kPacket;
         const int y = by + l / kPacket;
@@ -456,6 +520,37 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
         }
         col[4 * p + 3] = 0.25f * alpha[l];
       }
+    }
+  }
+  if (!batch) return;
+
+  batch->shade(*source);
+  const std::size_t count = batch->pixel.size();
+  if (!supersample) {
+    for (std::size_t i = 0; i < count; ++i) {
+      const int tp = batch->pixel[i];
+      const std::size_t p = static_cast<std::size_t>(y0 + tp / kTile) * width +
+                            static_cast<std::size_t>(x0 + tp % kTile);
+      std::copy_n(batch->colors[i].data(), 4, &col[4 * p]);
+    }
+    return;
+  }
+  // The same premultiplied average of the four sub-samples as for textured meshes above.
+  std::vector<float> rgba_sum(static_cast<std::size_t>(4 * kTile * kTile), 0.0f);
+  for (std::size_t i = 0; i < count; ++i) {
+    const Eigen::Vector4f& c = batch->colors[i];
+    float* acc = &rgba_sum[4 * static_cast<std::size_t>(batch->pixel[i])];
+    for (int k = 0; k < 3; ++k) acc[k] += c[3] * c[k];
+    acc[3] += c[3];
+  }
+  for (int y = y0; y < y1; ++y) {
+    for (int x = x0; x < x1; ++x) {
+      const float* acc = &rgba_sum[4 * static_cast<std::size_t>((y - y0) * kTile + (x - x0))];
+      const std::size_t p = static_cast<std::size_t>(y) * width + static_cast<std::size_t>(x);
+      for (int k = 0; k < 3; ++k) {
+        col[4 * p + static_cast<std::size_t>(k)] = acc[3] > 0.0f ? acc[k] / acc[3] : 1.0f;
+      }
+      col[4 * p + 3] = 0.25f * acc[3];
     }
   }
 }
@@ -519,13 +614,23 @@ void MeshRenderer::render(const Camera& camera, GBuffer& out, const RenderOption
   out.camera = camera;
 
   const RayFrame frame(camera);
+  const SurfaceColorSource* source = impl_->has_uvs ? nullptr : options.surface_color;
   const int tiles_x = (w + kTile - 1) / kTile;
   const int tiles = tiles_x * ((h + kTile - 1) / kTile);
+  // A surface-colour source may throw (or std::bad_alloc in the batch); an exception may not
+  // leave an OpenMP region, so the first is kept and rethrown after it.
+  std::exception_ptr error;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int tile = 0; tile < tiles; ++tile) {
-    impl_->render_tile(frame, (tile % tiles_x) * kTile, (tile / tiles_x) * kTile,
-                       options.supersample, out);
+    try {
+      impl_->render_tile(frame, (tile % tiles_x) * kTile, (tile / tiles_x) * kTile,
+                         options.supersample, source, out);
+    } catch (...) {
+#pragma omp critical(e3d_render_tile_error)
+      if (!error) error = std::current_exception();
+    }
   }
+  if (error) std::rethrow_exception(error);
   impl_->throw_if_error("ray casting");
 }
 

@@ -40,7 +40,12 @@ struct RenderOptions {
   bool supersample = false;
   // Colour for meshes without UVs (the Poisson meshes of the loop): when set and the mesh has no
   // UVs, the colour layer is source.colors(hit point, world normal of the side seen) instead of
-  // vertex colour × factor. Not owned; must outlive the render() call.
+  // vertex colour × factor (no material factor applied); ignored for a mesh with UVs. The hit
+  // point is the world position layer's point, the normal the normal layer's turned back to world
+  // space (flipped on back-facing hits like it). Called once per 32×32 tile with that tile's hits
+  // (with supersampling: its sub-sample hits), from the renderer's OpenMP threads, so the source
+  // must be thread-safe; an exception it throws propagates out of render(). Not owned; must outlive
+  // the render() call.
   const SurfaceColorSource* surface_color = nullptr;
 };
 
@@ -58,6 +63,9 @@ struct RenderOptions {
 // four samples (x + 0.25|0.75, y + 0.25|0.75) are averaged premultiplied, alpha = mean of the
 // sample alphas (the coverage, for opaque materials) and RGB the straight colour of the covered
 // samples; a pixel may then have colour alpha > 0 while its centre sample (foreground) missed.
+// With RenderOptions::surface_color (mesh without UVs) each hit's colour is the source's, as it
+// returns it (alpha 0 where it has none); supersampled, the four sub-samples' source colours are
+// averaged by the same rule (a pixel whose covered samples all have alpha 0 gets (1, 1, 1, 0)).
 struct GBuffer {
   Camera camera;
   std::vector<std::int32_t> face_id;  // H·W face indices into the mesh, row-major
@@ -66,7 +74,8 @@ struct GBuffer {
   Image normal;      // H×W×3 view-space unit interpolated normal of the side seen (see above)
   Image depth;       // H×W×1 view-space depth, world units, +inf on background
   Image foreground;  // H×W×1 1 where a ray hit the mesh, else 0
-  Image color;       // H×W×4 RGBA, straight alpha: texture × factor, or vertex colour × factor
+  Image color;       // H×W×4 RGBA, straight alpha: texture × factor, vertex colour × factor, or
+                     // the surface-colour source's colour (see above)
   Image cosine;      // H×W×1 clamp(n · d, 0, 1), d from the surface toward the camera
 
   [[nodiscard]] std::int32_t face_at(int y, int x) const {
@@ -79,7 +88,8 @@ struct GBuffer {
 // every render() call. render() is const and may be called concurrently from several threads on
 // one renderer (the scene is committed in the constructor; casting only reads it). Each call
 // spreads 32×32 pixel tiles over the OpenMP threads, each casting and shading its tiles as 4×4 ray
-// packets (no memory besides the G-buffer itself).
+// packets (no memory besides the G-buffer itself, but for a per-tile batch of hit points when a
+// surface-colour source colours them).
 class MeshRenderer {
  public:
   // Copies what it needs from `mesh` (shares the textures). Meshes without normals get smooth

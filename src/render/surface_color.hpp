@@ -16,7 +16,10 @@ class SurfaceColorSource {
   // Straight-alpha RGBA in [0, 1] at `points` (world space) with `normals` (world space, unit,
   // pointing out of the side of the surface being coloured), one entry of `out` per point; alpha 0
   // where the source has no colour for the point. The three spans have the same length (the
-  // implementation may assume it). Must be safe to call concurrently from several threads.
+  // implementation may assume it). Must be safe to call concurrently from several threads: the
+  // renderer calls it once per 32×32 pixel tile with that tile's hits, from inside its OpenMP
+  // parallel region (an implementation that parallelizes should check omp_in_parallel() rather
+  // than open a nested team). Callers batch points: a virtual call per point is not the intent.
   virtual void colors(std::span<const Eigen::Vector3f> points,
                       std::span<const Eigen::Vector3f> normals,
                       std::span<Eigen::Vector4f> out) const = 0;

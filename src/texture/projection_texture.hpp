@@ -5,11 +5,35 @@
 // of the mesh it was made from. The colour of a surface point p with unit normal n is
 //     c(p, n) = Σ_j w_j c_j(p) / Σ_j w_j,
 //     w_j = smoothstep(cos_low, cos_high, n · d_j) × (1 if view j is refined else unrefined_weight)
-// with d_j the unit direction from the surface toward camera j (−view_direction), c_j(p) the
-// bilinear sample of view j's image at p's pixel; w_j = 0 when p is outside view j's image, lands
-// on its background (sampled alpha < 1), or is occluded in view j: its view depth exceeds the
-// depth map there by more than the tolerance (see ProjectionOptions). No contributing view: the
-// colour is transparent (alpha 0).
+// with d_j the unit direction from the surface toward camera j (−view_direction(camera_j)) and
+// c_j(p) view j's colour at p's pixel (below). w_j = 0 when n · d_j ≤ cos_low, when p projects
+// outside view j's image, and when no pixel around p in view j shows p's surface (occluded, or
+// on the background). No contributing view: (0, 0, 0, 0), transparent.
+//
+// Sampling a view: the silhouette and occlusion rule. p projects to continuous pixel coordinates
+// (px, py) at view depth z. The four pixels of the bilinear footprint (centres around (px, py))
+// are its taps; a tap k counts when
+//   - it lies inside the image,
+//   - the image has colour there (alpha_k > 0; refined images are cut out with the foreground),
+//   - the depth map there is finite and agrees with p:  |depth_k − ẑ_k| ≤ tol, where ẑ_k is the
+//     depth of p's tangent plane (from n) at the tap's centre and tol = depth_tolerance_pixels ×
+//     pixel_size(camera_j). A tap whose depth map is nearer than that sees an occluder; one that
+//     is farther (or +inf) sees what lies behind p's silhouette.
+// c_j(p) is the alpha-premultiplied bilinear blend of the counting taps, renormalized:
+//     c_j = Σ_k b_k α_k rgb_k / Σ_k b_k α_k      (b_k the bilinear weights, k over counting taps)
+// and the view contributes when the counting taps have Σ_k b_k α_k > 0. So a point near a
+// silhouette takes the colour of the neighbouring object pixels instead of blending in the white
+// background (plain bilinear alpha < 1 there), and a supersampled silhouette pixel (alpha
+// 0.25–0.75, straight colour of the covered samples) still counts with its own colour: edge texels
+// are neither black nor washed out. A point whose own surface is hidden in view j at all four taps
+// (the depth map is nearer everywhere) gets nothing from view j.
+//
+// Alpha. View images are taken to show opaque surfaces: their alpha is coverage (1 on the object,
+// 0 on the background, fractional at supersampled silhouettes), used for validity and
+// premultiplication only. The output alpha is 1 where some view contributes, else 0.
+//
+// Thread safety: all const members may be called concurrently; add_view / set_image / set_depth
+// may not run concurrently with anything else.
 
 #include <Eigen/Core>
 #include <span>
@@ -23,51 +47,79 @@ namespace e3d {
 
 struct ProjectionView {
   Camera camera;
-  Image image;  // camera.height × camera.width × 4, straight-alpha RGBA in [0, 1]
+  Image image;  // camera.height × camera.width × 4, straight-alpha RGBA in [0, 1], finite
   Image depth;  // camera.height × camera.width × 1, view depth in world units, +inf background
   bool refined = false;
 };
 
 struct ProjectionOptions {
-  double cos_low = 0.3;            // smoothstep edges of the view weight (DESIGN.md section 7)
+  double cos_low = 0.3;  // smoothstep edges of the view weight (DESIGN.md section 7)
   double cos_high = 1.0;
   double unrefined_weight = 1e-8;  // weight factor of views that are not refined yet
-  // Occlusion: a point is visible in view j when its view depth ≤ depth map + tolerance, with
-  // tolerance = depth_tolerance_pixels × pixel_size(camera_j) (the depth map is sampled at the
-  // nearest pixel and its 4-neighbours, taking the largest finite one, so that silhouettes and
-  // steep slopes are not self-occluded).
+  // Depth agreement of a tap with the point's tangent plane, in pixels of the view (see the rule
+  // above). 2 px absorbs float rounding, the facets of the mesh the depth map was rendered from
+  // and a normal that differs from that mesh's; occluders nearer than this are not detected.
   double depth_tolerance_pixels = 2.0;
   int threads = 0;  // OpenMP threads for colors() over many points (0: all)
 };
 
 class ProjectionTexture final : public SurfaceColorSource {
  public:
+  // Throws InputError for options out of range: non-finite values, cos_low > cos_high, a negative
+  // unrefined_weight, depth_tolerance_pixels or threads.
   explicit ProjectionTexture(ProjectionOptions options = {});
 
-  // Adds a view and returns its index. Throws InputError when the image or depth does not have
-  // the camera's size and the expected channel count (4 and 1), or the camera is invalid.
+  // Adds a view and returns its index. Throws InputError when the camera is invalid (size or
+  // zoom not positive, a non-finite parameter), the image or depth does not have the camera's
+  // size and the expected channel count (4 and 1), the image has a non-finite value, or the depth
+  // has a NaN or −inf.
   int add_view(ProjectionView view);
   // Replaces view `index`'s image (same size and 4 channels) and refined flag; keeps its depth.
+  // Throws InputError for an index out of range or an image add_view would refuse.
   void set_image(int index, Image image, bool refined);
   // Replaces view `index`'s depth map (same size, 1 channel), e.g. after the mesh changed.
+  // Throws InputError for an index out of range or a depth map add_view would refuse.
   void set_depth(int index, Image depth);
 
   [[nodiscard]] const std::vector<ProjectionView>& views() const { return views_; }
   [[nodiscard]] const ProjectionOptions& options() const { return options_; }
 
-  // One point (world position, world unit normal).
+  // One point (world position, world normal; the normal is normalized here, and a zero or
+  // non-finite point or normal gives transparent).
   [[nodiscard]] Eigen::Vector4f color_at(const Eigen::Vector3f& point,
                                          const Eigen::Vector3f& normal) const;
-  // Many points, parallel over OpenMP threads (SurfaceColorSource).
+  // Many points (SurfaceColorSource), parallel over OpenMP threads unless called from inside a
+  // parallel region (the renderer calls it per tile from its own threads) or for few points.
+  // Throws InputError when the spans differ in length.
   void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
               std::span<Eigen::Vector4f> out) const override;
 
  private:
+  // Per-view projection in closed form (px, py, depth as affine functions of the world point),
+  // precomputed so that a point costs a few multiply-adds per view.
+  struct Frame {
+    float px[4];      // px = px[0..2] · p + px[3]
+    float py[4];      // py = py[0..2] · p + py[3]
+    float depth[4];   // depth = depth[0..2] · p + depth[3]
+    float toward[3];  // d_j: unit direction from the surface toward the camera
+    float tolerance;  // depth_tolerance_pixels × pixel_size, world units
+    float pixel;      // pixel_size, world units
+  };
+  [[nodiscard]] Eigen::Vector4f shade(const Eigen::Vector3f& point,
+                                      const Eigen::Vector3f& normal) const;
+  [[nodiscard]] static Frame make_frame(const Camera& camera, double tolerance_pixels);
+
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;
+  std::vector<Frame> frames_;  // one per view
 };
 
 // smoothstep(e0, e1, x) = t²(3 − 2t), t = clamp((x − e0)/(e1 − e0), 0, 1) — the view weight's ramp.
+// For e0 = e1 a step (0 below, 1 from e0 on); NaN x gives 0.
 double smoothstep(double edge0, double edge1, double x);
+
+// The weight of a view seen at cosine `cos_theta` = n · d_j (DESIGN.md section 7):
+// smoothstep(cos_low, cos_high, cos_theta) × (1 if refined else unrefined_weight).
+double view_weight(double cos_theta, bool refined, const ProjectionOptions& options);
 
 }  // namespace e3d

@@ -4,11 +4,13 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <memory>
 #include <numbers>
 #include <set>
+#include <span>
 #include <thread>
 
 #include "core/error.hpp"
@@ -19,6 +21,7 @@ namespace e3d {
 namespace {
 
 constexpr double kPi = std::numbers::pi;
+constexpr float kBackground4[4] = {1.0f, 1.0f, 1.0f, 0.0f};  // colour of background pixels
 
 Camera make_camera(double yaw, double pitch, int size, double half_extent) {
   Camera c;
@@ -698,6 +701,146 @@ TEST(Render, MovedRendererStillRenders) {
   MeshRenderer third(make_quad());
   third = std::move(second);
   expect_same(third.render(make_camera(30, 45, 32, 0.9)), ref);
+}
+
+// ---------------------------------------------------------------------------------------------
+// RenderOptions::surface_color: the colour of meshes without UVs from a SurfaceColorSource.
+// ---------------------------------------------------------------------------------------------
+
+// A source whose colour is a known function of the point and normal it is given; counts calls.
+class FunctionSource final : public SurfaceColorSource {
+ public:
+  // rgb = (0.5 + 0.4 p.x, 0.5 + 0.4 p.y, (n.z + 1)/2), alpha 1, or (n + 1)/2 with `by_normal`.
+  explicit FunctionSource(bool by_normal = false) : by_normal_(by_normal) {}
+  static Eigen::Vector4f of(const Eigen::Vector3f& p, const Eigen::Vector3f& n, bool by_normal) {
+    if (by_normal) return {0.5f * (n.x() + 1), 0.5f * (n.y() + 1), 0.5f * (n.z() + 1), 1.0f};
+    return {0.5f + 0.4f * p.x(), 0.5f + 0.4f * p.y(), 0.5f * (n.z() + 1), 1.0f};
+  }
+  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
+              std::span<Eigen::Vector4f> out) const override {
+    calls.fetch_add(1);
+    total.fetch_add(points.size());
+    std::size_t m = largest.load();
+    while (points.size() > m && !largest.compare_exchange_weak(m, points.size())) {
+    }
+    for (std::size_t i = 0; i < points.size(); ++i) out[i] = of(points[i], normals[i], by_normal_);
+  }
+  mutable std::atomic<int> calls{0};
+  mutable std::atomic<std::size_t> total{0};
+  mutable std::atomic<std::size_t> largest{0};
+
+ private:
+  bool by_normal_;
+};
+
+TEST(RenderSurfaceColor, EveryHitGetsTheSourceColourOfItsPointAndWorldNormal) {
+  // Cross-check: the colour layer against the source evaluated on the position layer and the
+  // normal layer turned back to world space.
+  const MeshRenderer renderer(make_icosphere(4, 0.5f));  // no UVs
+  const FunctionSource source;
+  const Camera cam = make_camera(30, 20, 100, 0.6);
+  const GBuffer g = renderer.render(cam, {.surface_color = &source});
+  const Eigen::Matrix3f rot_t = view_rotation(cam).cast<float>().transpose();
+  int fg = 0;
+  for (int y = 0; y < 100; ++y) {
+    for (int x = 0; x < 100; ++x) {
+      if (g.foreground.at(y, x) == 0.0f) {
+        for (int k = 0; k < 4; ++k) ASSERT_EQ(g.color.at(y, x, k), kBackground4[k]);
+        continue;
+      }
+      ++fg;
+      const Eigen::Vector3f p(g.position.pixel(y, x));
+      const Eigen::Vector3f n = rot_t * Eigen::Vector3f(g.normal.pixel(y, x));
+      const Eigen::Vector4f want = FunctionSource::of(p, n, false);
+      for (int k = 0; k < 4; ++k) ASSERT_NEAR(g.color.at(y, x, k), want[k], 1e-5f) << x << "," << y;
+    }
+  }
+  // One call per 32×32 tile with hits (16 tiles at 100²), each with at most a tile's pixels.
+  EXPECT_EQ(source.total.load(), static_cast<std::size_t>(fg));
+  EXPECT_LE(source.calls.load(), 16);
+  EXPECT_GE(source.calls.load(), 4);
+  EXPECT_LE(source.largest.load(), 32u * 32u);
+  // Every other layer is the plain render's.
+  const GBuffer plain = renderer.render(cam);
+  EXPECT_EQ(g.depth, plain.depth);
+  EXPECT_EQ(g.normal, plain.normal);
+  EXPECT_EQ(g.face_id, plain.face_id);
+  EXPECT_EQ(g.position, plain.position);
+}
+
+TEST(RenderSurfaceColor, BackFacingHitsPassTheNormalOfTheSeenSide) {
+  // make_quad faces +Z; the yaw-0 camera at z = −1.5 sees its back: the source must be given the
+  // normal (0, 0, −1), toward the camera, like the flipped normal layer.
+  Mesh quad = make_quad(0.5f);
+  quad.uvs.clear();
+  quad.uv_faces.clear();
+  const FunctionSource source(true);
+  for (const double yaw : {0.0, 180.0}) {
+    const GBuffer g =
+        render_gbuffer(quad, make_camera(yaw, 0, 32, 0.6), {.surface_color = &source});
+    const float nz = yaw == 0.0 ? -1.0f : 1.0f;
+    ASSERT_EQ(g.foreground.at(16, 16), 1.0f);
+    EXPECT_NEAR(g.color.at(16, 16, 0), 0.5f, 1e-6f);
+    EXPECT_NEAR(g.color.at(16, 16, 1), 0.5f, 1e-6f);
+    EXPECT_NEAR(g.color.at(16, 16, 2), 0.5f * (nz + 1.0f), 1e-6f);
+  }
+}
+
+TEST(RenderSurfaceColor, SupersampledHitsAverageLikeTexturedOnes) {
+  // The source is linear in the point on the face-on quad, so the mean of the four symmetric
+  // sub-samples is its value at the pixel centre; alpha is the same coverage as for a flat
+  // material, edge pixels included (edges 0.6 px into the border pixels, as in the test above).
+  const double px = 1.0 / 32.0;
+  Mesh quad = make_quad(static_cast<float>(0.5 + 0.6 * px), 3);
+  quad.uvs.clear();
+  quad.uv_faces.clear();
+  const MeshRenderer renderer(quad);
+  const FunctionSource source;
+  const Camera cam = quad_camera(64, 1.0);
+  const GBuffer flat = renderer.render(cam, {.supersample = true});
+  const GBuffer ss = renderer.render(cam, {.supersample = true, .surface_color = &source});
+  const GBuffer one = renderer.render(cam, {.surface_color = &source});
+  EXPECT_LE(source.largest.load(), 4u * 32u * 32u);
+  int interior = 0;
+  for (int y = 0; y < 64; ++y) {
+    for (int x = 0; x < 64; ++x) {
+      ASSERT_EQ(ss.color.at(y, x, 3), flat.color.at(y, x, 3)) << x << "," << y;
+      if (ss.color.at(y, x, 3) == 0.0f) {
+        for (int k = 0; k < 3; ++k) EXPECT_EQ(ss.color.at(y, x, k), 1.0f);
+      } else if (ss.color.at(y, x, 3) == 1.0f) {
+        ++interior;
+        for (int k = 0; k < 3; ++k) {
+          ASSERT_NEAR(ss.color.at(y, x, k), one.color.at(y, x, k), 1e-5f) << x << "," << y;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(interior, 32 * 32);
+}
+
+TEST(RenderSurfaceColor, MeshesWithUvsIgnoreTheSource) {
+  const MeshRenderer renderer(textured_sphere());
+  const FunctionSource source;
+  const Camera cam = make_camera(30, 20, 48, 0.6);
+  EXPECT_EQ(renderer.render(cam, {.surface_color = &source}).color, renderer.render(cam).color);
+  EXPECT_EQ(source.calls.load(), 0);
+}
+
+TEST(RenderSurfaceColor, AnExceptionFromTheSourceLeavesRender) {
+  class Throwing final : public SurfaceColorSource {
+   public:
+    void colors(std::span<const Eigen::Vector3f>, std::span<const Eigen::Vector3f>,
+                std::span<Eigen::Vector4f>) const override {
+      throw InputError("no colour today");
+    }
+  };
+  const Throwing source;
+  const MeshRenderer renderer(make_icosphere(2, 0.5f));
+  EXPECT_THROW((void)renderer.render(make_camera(0, 0, 64, 0.6), {.surface_color = &source}),
+               InputError);
+  EXPECT_THROW((void)renderer.render(make_camera(0, 0, 64, 0.6),
+                                     {.supersample = true, .surface_color = &source}),
+               InputError);
 }
 
 // ---------------------------------------------------------------------------------------------

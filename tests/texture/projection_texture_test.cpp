@@ -1,1 +1,528 @@
 #include "texture/projection_texture.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "core/camera.hpp"
+#include "core/error.hpp"
+#include "core/primitives.hpp"
+#include "core/transform.hpp"
+#include "io/mesh_io.hpp"
+#include "render/gbuffer.hpp"
+
+namespace e3d {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+Camera make_camera(double yaw, double pitch, int size, double half_extent) {
+  Camera c;
+  c.yaw_deg = yaw;
+  c.pitch_deg = pitch;
+  c.width = size;
+  c.height = size;
+  c.half_extent = half_extent;
+  return c;
+}
+
+// An image of one colour on the foreground of `g` (alpha 1), white with alpha 0 elsewhere.
+Image flat_image(const GBuffer& g, const Eigen::Vector3f& rgb) {
+  Image out(g.camera.height, g.camera.width, 4);
+  for (int y = 0; y < out.height(); ++y) {
+    for (int x = 0; x < out.width(); ++x) {
+      const bool fg = g.foreground.at(y, x) > 0.5f;
+      for (int k = 0; k < 3; ++k) out.at(y, x, k) = fg ? rgb[k] : 1.0f;
+      out.at(y, x, 3) = fg ? 1.0f : 0.0f;
+    }
+  }
+  return out;
+}
+
+ProjectionView view_of(const MeshRenderer& renderer, const Camera& cam, const Eigen::Vector3f& rgb,
+                       bool refined) {
+  const GBuffer g = renderer.render(cam);
+  return {cam, flat_image(g, rgb), g.depth, refined};
+}
+
+void expect_rgba(const Eigen::Vector4f& got, const Eigen::Vector4f& want, float tol) {
+  for (int k = 0; k < 4; ++k) EXPECT_NEAR(got[k], want[k], tol) << "channel " << k;
+}
+
+const Eigen::Vector4f kTransparent = Eigen::Vector4f::Zero();
+const Eigen::Vector3f kRed(1.0f, 0.0f, 0.0f);
+const Eigen::Vector3f kGreen(0.0f, 1.0f, 0.0f);
+const Eigen::Vector3f kBlue(0.0f, 0.0f, 1.0f);
+
+// ---------------------------------------------------------------------------------------------
+// The weight: smoothstep(0.3, 1, n · d) × (1 | 1e−8).
+// ---------------------------------------------------------------------------------------------
+
+TEST(ProjectionWeight, SmoothstepIsTheCubicRamp) {
+  EXPECT_EQ(smoothstep(0.3, 1.0, 0.3), 0.0);
+  EXPECT_EQ(smoothstep(0.3, 1.0, -1.0), 0.0);
+  EXPECT_EQ(smoothstep(0.3, 1.0, 1.0), 1.0);
+  EXPECT_EQ(smoothstep(0.3, 1.0, 2.0), 1.0);
+  EXPECT_NEAR(smoothstep(0.3, 1.0, 0.65), 0.5, 1e-15);
+  EXPECT_NEAR(smoothstep(0.3, 1.0, 0.3 + 0.25 * 0.7), 0.15625, 1e-15);  // t = 1/4: 1/16 · 5/2
+  EXPECT_NEAR(smoothstep(0.0, 2.0, 1.5), 0.84375, 1e-15);               // t = 3/4: 9/16 · 3/2
+  EXPECT_EQ(smoothstep(0.5, 0.5, 0.4), 0.0);                            // degenerate ramp: a step
+  EXPECT_EQ(smoothstep(0.5, 0.5, 0.6), 1.0);
+  EXPECT_EQ(smoothstep(0.3, 1.0, std::nan("")), 0.0);
+}
+
+TEST(ProjectionWeight, UnrefinedViewsAreScaledByTheFactor) {
+  const ProjectionOptions o;
+  EXPECT_DOUBLE_EQ(view_weight(0.65, true, o), 0.5);
+  EXPECT_DOUBLE_EQ(view_weight(0.65, false, o), 0.5e-8);
+  EXPECT_EQ(view_weight(0.2, true, o), 0.0);
+  EXPECT_EQ(view_weight(1.0, false, o), 1e-8);
+}
+
+// ---------------------------------------------------------------------------------------------
+// One plane (make_quad, z = 0, normal +Z) seen by views from +Z.
+// ---------------------------------------------------------------------------------------------
+
+// Face-on view of make_quad: yaw 180 puts the camera at +Z looking along −Z.
+constexpr double kFaceOn = 180.0;
+
+TEST(Projection, OneRefinedViewGivesItsImageExactly) {
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const GBuffer g = renderer.render(cam);
+  // An image linear in the pixel index: bilinear sampling reproduces it between pixel centres.
+  Image image(64, 64, 4);
+  for (int y = 0; y < 64; ++y) {
+    for (int x = 0; x < 64; ++x) {
+      image.at(y, x, 0) = static_cast<float>(x) / 64.0f;
+      image.at(y, x, 1) = static_cast<float>(y) / 64.0f;
+      image.at(y, x, 2) = 0.5f;
+      image.at(y, x, 3) = g.foreground.at(y, x);
+    }
+  }
+  ProjectionTexture tex;
+  EXPECT_EQ(tex.add_view({cam, image, g.depth, true}), 0);
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  const double depth = 1.5;  // the plane z = 0 seen from z = 1.5
+  for (const auto& [px, py] : {std::pair{20.5, 30.5}, {40.5, 12.5}, {20.75, 30.25}}) {
+    const Eigen::Vector3f p = pixel_to_world(cam, {px, py}, depth).cast<float>();
+    ASSERT_NEAR(p.z(), 0.0f, 1e-6f);
+    const Eigen::Vector4f want(static_cast<float>((px - 0.5) / 64.0),
+                               static_cast<float>((py - 0.5) / 64.0), 0.5f, 1.0f);
+    expect_rgba(tex.color_at(p, n), want, 1e-5f);
+  }
+  // The other side of the plane faces away from the camera: no colour.
+  const Eigen::Vector3f p = pixel_to_world(cam, {20.5, 30.5}, depth).cast<float>();
+  EXPECT_EQ(tex.color_at(p, -n), kTransparent);
+  // A normal that is not unit length is normalized.
+  expect_rgba(tex.color_at(p, 3.0f * n), {20.0f / 64.0f, 30.0f / 64.0f, 0.5f, 1.0f}, 1e-5f);
+}
+
+TEST(Projection, TwoViewsBlendBySmoothstepWeights) {
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  // Face-on (n · d = 1, weight 1) and from 45° above (n · d = cos 45°).
+  const Camera a = make_camera(kFaceOn, 0, 64, 0.6);
+  const Camera b = make_camera(kFaceOn, 45, 64, 0.6);
+  // Hand-computed: t = (cos 45° − 0.3)/0.7 = 0.58158112, t²(3 − 2t) = 0.62128575.
+  const float wb = 0.62128575f;
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  const std::vector<Eigen::Vector3f> points = {
+      {0.0f, 0.0f, 0.0f}, {0.3f, -0.2f, 0.0f}, {-0.35f, 0.4f, 0.0f}};
+
+  {
+    ProjectionTexture tex;
+    tex.add_view(view_of(renderer, a, kRed, true));
+    tex.add_view(view_of(renderer, b, kGreen, true));
+    for (const auto& p : points) {
+      expect_rgba(tex.color_at(p, n), {1.0f / (1.0f + wb), wb / (1.0f + wb), 0.0f, 1.0f}, 1e-5f);
+    }
+    // A view at a grazing angle (n · d = cos 80° < 0.3) adds nothing.
+    tex.add_view(view_of(renderer, make_camera(kFaceOn, 80, 64, 0.6), kBlue, true));
+    expect_rgba(tex.color_at(points[1], n), {1.0f / (1.0f + wb), wb / (1.0f + wb), 0.0f, 1.0f},
+                1e-5f);
+  }
+  {
+    // Both unrefined: the common factor cancels, the same blend.
+    ProjectionTexture tex;
+    tex.add_view(view_of(renderer, a, kRed, false));
+    tex.add_view(view_of(renderer, b, kGreen, false));
+    expect_rgba(tex.color_at(points[0], n), {1.0f / (1.0f + wb), wb / (1.0f + wb), 0.0f, 1.0f},
+                1e-5f);
+    // Refining one of them makes it all but the only one (factor 1e−8 against 1).
+    tex.set_image(1, flat_image(renderer.render(b), kGreen), true);
+    expect_rgba(tex.color_at(points[0], n), {0.0f, 1.0f, 0.0f, 1.0f}, 1e-6f);
+    EXPECT_GT(tex.color_at(points[0], n)[0], 0.0f);  // ... but the unrefined one still counts
+    EXPECT_TRUE(tex.views()[1].refined);
+    EXPECT_FALSE(tex.views()[0].refined);
+  }
+  {
+    // An unrefined view alone still colours: unrefined views count when no refined one does.
+    ProjectionTexture tex;
+    tex.add_view(view_of(renderer, b, kGreen, false));
+    expect_rgba(tex.color_at(points[2], n), {0.0f, 1.0f, 0.0f, 1.0f}, 1e-6f);
+  }
+}
+
+TEST(Projection, SilhouetteTexelsTakeTheObjectColourNotTheBackground) {
+  // The quad's edge x = 0.5 lands at px = 32 + 0.5/s = 58.667 (s = 1.2/64): pixel 58's centre is
+  // on the quad, pixel 59's is not; 2×2 supersampled, pixel 58 has coverage 1/2 in x. A point
+  // just inside the edge has a bilinear footprint half on the background (plain bilinear alpha
+  // < 1): it must still take the quad's colour, neither white-washed nor dropped.
+  Mesh quad = make_quad(0.5f);
+  quad.materials[0].base_color_factor = {0.2f, 0.4f, 0.6f, 1.0f};
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  for (const bool supersample : {false, true}) {
+    const GBuffer g = renderer.render(cam, {.supersample = supersample});
+    ASSERT_EQ(g.foreground.at(30, 58), 1.0f);
+    ASSERT_EQ(g.foreground.at(30, 59), 0.0f);
+    ASSERT_NEAR(g.color.at(30, 58, 3), supersample ? 0.5f : 1.0f, 1e-6f);
+    ProjectionTexture tex;
+    tex.add_view({cam, g.color, g.depth, true});
+    for (const float x : {0.499f, 0.495f, 0.49f, 0.0f}) {
+      for (const float y : {0.0f, 0.3f, -0.499f}) {
+        SCOPED_TRACE(::testing::Message() << "ss " << supersample << " x " << x << " y " << y);
+        expect_rgba(tex.color_at({x, y, 0.0f}, n), {0.2f, 0.4f, 0.6f, 1.0f}, 1e-6f);
+      }
+    }
+  }
+}
+
+TEST(Projection, PointsOutsideTheImageOrOnTheBackgroundGetNothing) {
+  const Mesh quad = make_quad(0.3f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 32, 0.5);
+  ProjectionTexture tex;
+  tex.add_view(view_of(renderer, cam, kRed, true));
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  EXPECT_EQ(tex.color_at({0.1f, 0.1f, 0.0f}, n), Eigen::Vector4f(1.0f, 0.0f, 0.0f, 1.0f));
+  EXPECT_EQ(tex.color_at({0.4f, 0.0f, 0.0f}, n), kTransparent);  // background, inside the image
+  EXPECT_EQ(tex.color_at({0.7f, 0.0f, 0.0f}, n), kTransparent);  // outside the image
+  // In front of or behind the plane by more than the tolerance (2 px = 2/32): not this surface.
+  EXPECT_EQ(tex.color_at({0.1f, 0.1f, 0.1f}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({0.1f, 0.1f, -0.1f}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({0.1f, 0.1f, 0.02f}, n), Eigen::Vector4f(1.0f, 0.0f, 0.0f, 1.0f));
+  // No view at all.
+  const ProjectionTexture empty;
+  EXPECT_EQ(empty.color_at({0.0f, 0.0f, 0.0f}, n), kTransparent);
+}
+
+TEST(Projection, TiltedPlaneIsNotSelfOccludedAtSteepAngles) {
+  // A plane seen at 70° (n · d = 0.34, depth changes by 2.7 px per pixel) must not fail its own
+  // depth test: the taps are compared with the tangent plane, not with the point's depth.
+  const Mesh quad = make_quad(0.5f, 8);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 70, 128, 0.6);
+  ProjectionTexture tex;
+  tex.add_view(view_of(renderer, cam, kRed, true));
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-0.45f, 0.45f);
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Vector3f p(u(rng), u(rng), 0.0f);
+    ASSERT_EQ(tex.color_at(p, n), Eigen::Vector4f(1.0f, 0.0f, 0.0f, 1.0f)) << p.transpose();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Occlusion: a small cube in front of a large one.
+// ---------------------------------------------------------------------------------------------
+
+Mesh merged(const Mesh& a, Mesh b, const Eigen::Vector3f& offset_b) {
+  Mesh m = a;
+  const int np = static_cast<int>(m.positions.size());
+  const int nt = static_cast<int>(m.uvs.size());
+  const int nn = static_cast<int>(m.normals.size());
+  for (auto& p : b.positions) m.positions.push_back(p + offset_b);
+  for (auto& t : b.uvs) m.uvs.push_back(t);
+  for (auto& n : b.normals) m.normals.push_back(n);
+  for (std::size_t f = 0; f < b.faces.size(); ++f) {
+    m.faces.push_back(b.faces[f] + Eigen::Vector3i::Constant(np));
+    m.uv_faces.push_back(b.uv_faces[f] + Eigen::Vector3i::Constant(nt));
+    m.normal_faces.push_back(b.normal_faces[f] + Eigen::Vector3i::Constant(nn));
+  }
+  return m;
+}
+
+struct CubeScene {
+  // The large cube [−0.5, 0.5]³; the small one of edge 0.2 centred at c, in front of the large
+  // cube's face z = −0.5 as the yaw-0 camera (at z = −1.5, looking +Z) sees it. Its shadow on that
+  // face, seen from the yaw-0 view, is the square [0, 0.2] × [−0.05, 0.15].
+  Eigen::Vector3f c{0.1f, 0.05f, -0.8f};
+  float h = 0.1f;
+  Mesh mesh = merged(make_cube(1.0f), make_cube(0.2f), c);
+  MeshRenderer renderer{mesh};
+  Camera front = make_camera(0, 0, 128, 0.6);
+  Camera side = make_camera(-50, 0, 128, 0.8);  // at +X, front face at n · d = cos 50°
+
+  [[nodiscard]] bool in_shadow(const Eigen::Vector3f& p, float margin) const {
+    return std::abs(p.x() - c.x()) < h - margin && std::abs(p.y() - c.y()) < h - margin;
+  }
+  [[nodiscard]] bool out_of_shadow(const Eigen::Vector3f& p, float margin) const {
+    return std::abs(p.x() - c.x()) > h + margin || std::abs(p.y() - c.y()) > h + margin;
+  }
+};
+
+TEST(ProjectionOcclusion, HiddenPointsTakeNoColourFromTheOccludedView) {
+  const CubeScene scene;
+  const Eigen::Vector3f n(0.0f, 0.0f, -1.0f);  // the large cube's face z = −0.5
+  const Eigen::Vector3f hidden(0.1f, 0.05f, -0.5f);
+  const Eigen::Vector3f visible(-0.3f, -0.3f, -0.5f);
+  const Eigen::Vector3f small_front(0.1f, 0.05f, -0.9f);
+  ProjectionTexture tex;
+  tex.add_view(view_of(scene.renderer, scene.front, kRed, true));
+  EXPECT_EQ(tex.color_at(hidden, n), kTransparent);
+  EXPECT_EQ(tex.color_at(visible, n), Eigen::Vector4f(1.0f, 0.0f, 0.0f, 1.0f));
+  EXPECT_EQ(tex.color_at(small_front, n), Eigen::Vector4f(1.0f, 0.0f, 0.0f, 1.0f));
+
+  // A second view from +X sees the hidden point past the small cube: it alone colours it, and it
+  // blends with the front view where both see the face. Hand-computed weight of the side view:
+  // t = (cos 50° − 0.3)/0.7 = 0.48969659, t²(3 − 2t) = 0.48454707.
+  tex.add_view(view_of(scene.renderer, scene.side, kGreen, true));
+  const float ws = 0.48454707f;
+  expect_rgba(tex.color_at(hidden, n), {0.0f, 1.0f, 0.0f, 1.0f}, 1e-6f);
+  expect_rgba(tex.color_at(visible, n), {1.0f / (1.0f + ws), ws / (1.0f + ws), 0.0f, 1.0f}, 1e-5f);
+}
+
+TEST(ProjectionOcclusion, RenderedWithTheHookTheShadowIsExactlyTheOccludedSquare) {
+  // Cross-check against geometry: render the scene (without UVs) through the renderer hook from a
+  // third view, coloured only by the front view (red). On the large cube's front face, pixels
+  // inside the small cube's shadow square must be transparent, outside it red (a margin of 2
+  // front-view pixels around the square's edges is left out).
+  const CubeScene scene;
+  Mesh bare = scene.mesh;
+  bare.uvs.clear();
+  bare.uv_faces.clear();
+  const MeshRenderer renderer(bare);
+  ProjectionTexture tex;
+  tex.add_view(view_of(scene.renderer, scene.front, kRed, true));
+  const Camera third = make_camera(-30, 25, 160, 0.8);
+  const GBuffer g = renderer.render(third, {.surface_color = &tex});
+  const float margin = 2.0f * static_cast<float>(pixel_size(scene.front));
+  int hidden = 0, shown = 0, side = 0, wrong = 0;
+  for (int y = 0; y < g.camera.height; ++y) {
+    for (int x = 0; x < g.camera.width; ++x) {
+      if (g.foreground.at(y, x) == 0.0f) continue;
+      const Eigen::Vector3f p(g.position.pixel(y, x));
+      const float* c = g.color.pixel(y, x);
+      const bool transparent = c[3] == 0.0f;
+      const bool red = c[0] == 1.0f && c[1] == 0.0f && c[2] == 0.0f && c[3] == 1.0f;
+      if (std::abs(p.z() + 0.5f) < 1e-4f && std::abs(p.x()) < 0.5f - margin &&
+          std::abs(p.y()) < 0.5f - margin) {  // the large cube's front face
+        if (scene.in_shadow(p, margin)) {
+          ++hidden;
+          wrong += transparent ? 0 : 1;
+        } else if (scene.out_of_shadow(p, margin)) {
+          ++shown;
+          wrong += red ? 0 : 1;
+        }
+      } else if (std::abs(p.x() - 0.5f) < 1e-4f) {  // the large cube's +X side: n · d = 0
+        ++side;
+        wrong += transparent ? 0 : 1;
+      }
+    }
+  }
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GT(hidden, 120);  // the test saw both regions (173 hidden pixels)
+  EXPECT_GT(shown, 2000);
+  EXPECT_GT(side, 500);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Round trip on the real asset: spot projected from the 12 main views, re-rendered from 8 others.
+// ---------------------------------------------------------------------------------------------
+
+// views/presets.hpp main_schedule(), written out: this test binary does not link elevate3d_views.
+std::vector<std::pair<double, double>> main_views() {
+  std::vector<std::pair<double, double>> v;
+  for (const double pitch : {0.0, 45.0, -45.0}) {
+    for (const double yaw : {0.0, 90.0, 180.0, 270.0}) v.emplace_back(yaw, pitch);
+  }
+  return v;
+}
+
+struct RoundTrip {
+  double psnr = 0.0;
+  double unseen = 0.0;  // fraction of foreground pixels the projection left transparent
+};
+
+RoundTrip spot_round_trip(int size, bool supersample) {
+  Mesh spot = read_mesh(std::filesystem::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  normalize_mesh(spot);
+  const MeshRenderer textured(spot);
+  ProjectionTexture tex;
+  for (const auto& [yaw, pitch] : main_views()) {
+    const Camera cam = fit_camera(spot, yaw, pitch, size, size);
+    const GBuffer g = textured.render(cam, {.supersample = supersample});
+    tex.add_view({cam, g.color, g.depth, true});
+  }
+  Mesh bare = spot;
+  bare.uvs.clear();
+  bare.uv_faces.clear();
+  const MeshRenderer projected(bare);
+  double se = 0.0;
+  std::size_t samples = 0, unseen = 0, fg = 0;
+  for (int k = 0; k < 8; ++k) {
+    const Camera cam = fit_camera(spot, 22.5 + 45.0 * k, 20.0, size, size);
+    const GBuffer ref = textured.render(cam, {.supersample = supersample});
+    const GBuffer got = projected.render(cam, {.supersample = supersample, .surface_color = &tex});
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        if (ref.foreground.at(y, x) == 0.0f) continue;
+        ++fg;
+        unseen += got.color.at(y, x, 3) == 0.0f ? 1 : 0;
+        for (int c = 0; c < 3; ++c) {
+          const double d = static_cast<double>(got.color.at(y, x, c)) - ref.color.at(y, x, c);
+          se += d * d;
+          ++samples;
+        }
+      }
+    }
+  }
+  return {10.0 * std::log10(static_cast<double>(samples) / se),
+          static_cast<double>(unseen) / static_cast<double>(fg)};
+}
+
+TEST(ProjectionRoundTrip, SpotFromTheMainViewsMatchesTheTexturedRenders) {
+  const RoundTrip r = spot_round_trip(256, false);
+  std::printf("spot round trip 256^2: PSNR %.2f dB on the foreground, %.3f%% unseen\n", r.psnr,
+              100.0 * r.unseen);
+  // Measured 32.39 dB and 0.04 % unseen (ears and belly folds no main view sees at > 0.3). The
+  // loss is resampling: texture → view image → bilinear re-projection, blended across views.
+  EXPECT_GT(r.psnr, 31.5);
+  EXPECT_LT(r.unseen, 0.005);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Many points, threads, bad input.
+// ---------------------------------------------------------------------------------------------
+
+TEST(Projection, ColorsMatchesColorAtPointByPointOnAnyThreadCount) {
+  const Mesh sphere = make_icosphere(4, 0.5f);
+  const MeshRenderer renderer(sphere);
+  ProjectionTexture all;
+  ProjectionTexture one({.threads = 1});
+  int k = 0;
+  for (const auto& [yaw, pitch] : main_views()) {
+    const Camera cam = fit_camera(sphere, yaw, pitch, 64, 64);
+    const Eigen::Vector3f rgb(static_cast<float>(k % 3) / 2.0f, static_cast<float>(k % 4) / 3.0f,
+                              static_cast<float>(k) / 11.0f);
+    all.add_view(view_of(renderer, cam, rgb, k % 2 == 0));
+    one.add_view(view_of(renderer, cam, rgb, k % 2 == 0));
+    ++k;
+  }
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g;
+  std::vector<Eigen::Vector3f> points(5000), normals(5000);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    normals[i] = Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized();
+    points[i] = 0.5f * normals[i];
+  }
+  points[17] = Eigen::Vector3f(kNaN, 0.0f, 0.0f);
+  normals[18] = Eigen::Vector3f::Zero();
+  std::vector<Eigen::Vector4f> a(points.size()), b(points.size());
+  all.colors(points, normals, a);
+  one.colors(points, normals, b);
+  int coloured = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    ASSERT_EQ(a[i], b[i]) << i;
+    ASSERT_EQ(a[i], all.color_at(points[i], normals[i])) << i;
+    coloured += a[i][3] == 1.0f ? 1 : 0;
+  }
+  EXPECT_EQ(a[17], kTransparent);
+  EXPECT_EQ(a[18], kTransparent);
+  // The main views see all of a sphere but thin bands near the poles (seen at ≤ 45° elevation).
+  EXPECT_GT(coloured, 4900);
+  std::vector<Eigen::Vector4f> short_out(3);
+  EXPECT_THROW(all.colors(points, normals, short_out), InputError);
+}
+
+TEST(Projection, NaNPointsAndNormalsAreTransparent) {
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  ProjectionTexture tex;
+  tex.add_view(view_of(renderer, make_camera(kFaceOn, 0, 32, 0.6), kRed, true));
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  EXPECT_EQ(tex.color_at({kNaN, 0.0f, 0.0f}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({0.0f, 0.0f, kNaN}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({0.0f, 0.0f, 0.0f}, {kNaN, 0.0f, 1.0f}), kTransparent);
+  EXPECT_EQ(tex.color_at({0.0f, 0.0f, 0.0f}, Eigen::Vector3f::Zero()), kTransparent);
+  const float inf = std::numeric_limits<float>::infinity();
+  EXPECT_EQ(tex.color_at({inf, 0.0f, 0.0f}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({1e30f, 0.0f, 0.0f}, n), kTransparent);
+  EXPECT_EQ(tex.color_at({0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, inf}), kTransparent);
+}
+
+TEST(Projection, RejectsMismatchedViews) {
+  const Camera cam = make_camera(0, 0, 16, 0.5);
+  const Image rgba(16, 16, 4, 1.0f);
+  const Image depth(16, 16, 1, 1.0f);
+  ProjectionTexture tex;
+  EXPECT_THROW(tex.add_view({cam, Image(16, 15, 4), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(16, 16, 3), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(8, 8, 1), true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(16, 16, 3), true}), InputError);
+  Image nan_image = rgba;
+  nan_image.at(3, 4, 1) = kNaN;
+  EXPECT_THROW(tex.add_view({cam, nan_image, depth, true}), InputError);
+  Image nan_depth = depth;
+  nan_depth.at(5, 5) = kNaN;
+  EXPECT_THROW(tex.add_view({cam, rgba, nan_depth, true}), InputError);
+  Camera bad = cam;
+  bad.half_extent = 0.0;
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
+  bad = cam;
+  bad.yaw_deg = std::nan("");
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
+  EXPECT_TRUE(tex.views().empty());
+
+  Image background_depth = depth;
+  background_depth.at(0, 0) = std::numeric_limits<float>::infinity();  // +inf is the background
+  EXPECT_EQ(tex.add_view({cam, rgba, background_depth, false}), 0);
+  EXPECT_THROW(tex.set_image(0, Image(16, 16, 3), true), InputError);
+  EXPECT_THROW(tex.set_image(1, rgba, true), InputError);
+  EXPECT_THROW(tex.set_image(-1, rgba, true), InputError);
+  EXPECT_THROW(tex.set_depth(0, Image(16, 17, 1)), InputError);
+  EXPECT_THROW(tex.set_depth(2, depth), InputError);
+  EXPECT_FALSE(tex.views()[0].refined);  // failed calls change nothing
+  EXPECT_EQ(tex.views()[0].depth, background_depth);
+  tex.set_depth(0, depth);
+  EXPECT_EQ(tex.views()[0].depth, depth);
+
+  EXPECT_THROW(ProjectionTexture({.cos_low = 0.9, .cos_high = 0.5}), InputError);
+  EXPECT_THROW(ProjectionTexture({.unrefined_weight = -1.0}), InputError);
+  EXPECT_THROW(ProjectionTexture({.depth_tolerance_pixels = std::nan("")}), InputError);
+  EXPECT_THROW(ProjectionTexture({.threads = -2}), InputError);
+}
+
+TEST(Projection, SetDepthMovesTheOcclusionTest) {
+  // The same view with the depth map of a plane 0.3 nearer (an occluder): nothing visible.
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 32, 0.6);
+  ProjectionTexture tex;
+  const ProjectionView v = view_of(renderer, cam, kRed, true);
+  tex.add_view(v);
+  const Eigen::Vector3f p(0.1f, 0.1f, 0.0f);
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  EXPECT_EQ(tex.color_at(p, n)[3], 1.0f);
+  Image nearer = v.depth;
+  for (float& d : nearer.data()) d -= 0.3f;
+  tex.set_depth(0, nearer);
+  EXPECT_EQ(tex.color_at(p, n), kTransparent);
+  tex.set_depth(0, v.depth);
+  EXPECT_EQ(tex.color_at(p, n)[3], 1.0f);
+}
+
+}  // namespace
+}  // namespace e3d

@@ -1,7 +1,7 @@
 #pragma once
 // Subcommands of the `elevate3d` tool. Each registers its options on the CLI11 app and returns
 // the function that runs it; the functions throw e3d::Error subclasses, which main() maps to exit
-// codes (0 ok, 1 bad input or usage, 2 internal error).
+// codes (0 ok; 1 bad input or usage: InputError, IoError, SolverError; 2 internal error).
 
 #include <functional>
 
@@ -15,6 +15,7 @@ Command add_info(CLI::App& app);
 Command add_render(CLI::App& app);
 Command add_degrade(CLI::App& app);
 Command add_enhance(CLI::App& app);
+Command add_integrate(CLI::App& app);
 
 // Refuses an output path that names the input file (inputs are never overwritten).
 void refuse_overwriting_input(const std::string& input, const std::string& output);

@@ -53,6 +53,8 @@ int main(int argc, char** argv) {
   add("degrade", "Make a low-quality copy: simplify (UV seams kept) and blur the textures",
       e3d::cli::add_degrade);
   add("enhance", "Refine a 2D image with HFS-SDEdit, SDEdit or NC-SDEdit", e3d::cli::add_enhance);
+  add("integrate", "Integrate a view-space normal map into a depth map and surface (BiNI)",
+      e3d::cli::add_integrate);
 
   try {
     app.parse(argc, argv);
@@ -71,6 +73,11 @@ int main(int argc, char** argv) {
     spdlog::error("{}", e.what());
     return 1;
   } catch (const e3d::IoError& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  } catch (const e3d::SolverError& e) {
+    // A solver that does not converge on the user's data is a property of that data and the
+    // options (e.g. --max-iterations), which the user can change: not an internal error.
     spdlog::error("{}", e.what());
     return 1;
   } catch (const std::exception& e) {

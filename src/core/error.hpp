@@ -8,7 +8,8 @@
 //   ├─ BackendError  a model backend failed (later issues)
 //   └─ SolverError   a numerical solver did not converge or met a singular system (later issues)
 //
-// The command-line tool maps InputError and IoError to exit code 1 and anything else to 2.
+// The command-line tool maps InputError, IoError and SolverError (non-convergence on the user's
+// data, which the user's options can change) to exit code 1 and anything else to 2.
 
 #include <stdexcept>
 #include <string>

@@ -121,8 +121,9 @@ void write_mesh(const fs::path& path, const Mesh& mesh) {
   const std::string ext = io_detail::lower_extension(path);
   if (ext == ".glb") return write_glb(path, mesh);
   if (ext == ".obj") return write_obj(path, mesh);
+  if (ext == ".ply") return write_ply(path, mesh);
   throw InputError("cannot write '" + path.string() + "': unknown mesh extension '" + ext +
-                   "' (use .glb or .obj)");
+                   "' (use .glb, .obj or .ply)");
 }
 
 const char* supported_mesh_extensions() { return ".gltf .glb .obj .ply"; }

@@ -38,7 +38,7 @@
 // 2^25 triangles once instanced) or unsupported content, including a texture that exists but is
 // not an image. Warnings go to spdlog and, when given, to the ReadReport.
 //
-// Writers write to temporary names and rename at the end (no half-written outputs); both throw
+// Writers write to temporary names and rename at the end (no half-written outputs); all throw
 // InputError for a mesh without faces or with out-of-range indices, IoError when the directory
 // does not exist or the file system refuses:
 //   .glb          one mesh, one primitive per material that has faces (faces keep their order
@@ -54,6 +54,8 @@
 //                 or `<stem>_texture_<k>.png` when there are several; spaces in the stem become
 //                 '_'), written PNGs first and the OBJ last. Material names lose whitespace and are
 //                 made unique; `-clamp on` when both wrap modes are kClamp (OBJ has no mirror).
+//   .ply          binary little-endian PLY of positions, faces, per-vertex normals and colours
+//                 (write_ply below); no UVs or textures.
 // A mesh written and read back has the same faces, per-corner positions, UVs, normals and
 // colours, materials (names, factors, wrap modes where the format has them) and texels (up to
 // 8-bit quantization of textures that were not 8-bit).

@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "core/error.hpp"
+#include "models/luminance_relief.hpp"
 #include "models/pixel_codec.hpp"
 
 namespace e3d {
@@ -48,6 +49,7 @@ Backend make_builtin(const BackendConfig& config) {
   }
   if (latents.empty()) throw InputError("the builtin backend got no usable exemplar image");
   b.velocity = std::make_unique<PatchPriorVelocity>(latents, config.patch);
+  b.normals = std::make_unique<LuminanceReliefPredictor>();
   b.defaults = builtin_sampler_defaults();
   return b;
 }

@@ -8,7 +8,8 @@
 //   velocity  PatchPriorVelocity, the exact posterior mean of the empirical 7×7 patch
 //             distribution of the exemplars (see models/patch_prior.hpp; a real diffusion
 //             denoiser of a smoothed empirical prior, not a learned model and not a filter);
-//   normals   none yet (null; the geometry issue adds its stand-in);
+//   normals   LuminanceReliefPredictor with its default options (models/luminance_relief.hpp):
+//             band-pass luminance read as relief, a heuristic stand-in for a learned predictor;
 //   defaults  builtin_sampler_defaults() below.
 // The exemplars are the user's images plus, by default, self-exemplars of the image being
 // refined (its ½, ¼, ⅛ downscales, whose patches are sharper versions of its own structures).
@@ -57,7 +58,7 @@ struct BackendConfig {
 struct Backend {
   std::unique_ptr<LatentCodec> codec;
   std::unique_ptr<VelocityModel> velocity;
-  std::unique_ptr<NormalPredictor> normals;  // may be null
+  std::unique_ptr<NormalPredictor> normals;  // may be null for a backend without one
   SamplerOptions defaults;
 };
 

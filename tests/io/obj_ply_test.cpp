@@ -6,6 +6,7 @@
 
 #include "core/error.hpp"
 #include "core/image_io.hpp"
+#include "core/primitives.hpp"
 #include "io/io_test_util.hpp"
 #include "io/mesh_io.hpp"
 
@@ -409,6 +410,59 @@ TEST(ReadPly, MissingTextureIsAWarning) {
   const Mesh m = read_mesh(dir / "q.ply", &report);
   EXPECT_FALSE(m.materials[0].base_color_texture);
   EXPECT_TRUE(has_warning(report, "tex.png"));
+}
+
+// write_ply → read_ply gives back the same vertices, faces, per-vertex normals and colours, in
+// binary little-endian form; normals indexed otherwise (per corner) are left out, not garbled.
+TEST(WritePly, BinaryRoundTripKeepsPositionsFacesNormalsAndColours) {
+  TempDir dir;
+  Mesh m = make_icosphere(2, 0.7f);  // 320 faces, unit normals indexed like the positions
+  ASSERT_EQ(m.normal_faces, m.faces);
+  for (std::size_t v = 0; v < m.positions.size(); ++v) {
+    // Colours on the uchar grid, so that they come back exactly (up to float rounding).
+    m.colors.emplace_back(static_cast<float>(v % 256) / 255.0f,
+                          static_cast<float>((7 * v) % 256) / 255.0f, 1.0f);
+  }
+  m.materials = {Material{}};
+  write_mesh(dir / "sphere.PLY", m);  // the dispatch ignores case
+  const std::vector<std::uint8_t> bytes = read_bytes(dir / "sphere.PLY");
+  const std::string head(bytes.begin(), bytes.begin() + 36);
+  EXPECT_EQ(head.rfind("ply\nformat binary_little_endian 1.0\n", 0), 0u) << head;
+  const Mesh r = read_ply(dir / "sphere.PLY");
+  ASSERT_EQ(r.positions.size(), m.positions.size());
+  ASSERT_EQ(r.faces, m.faces);
+  EXPECT_EQ(r.positions, m.positions);  // float32 written raw: bit-identical
+  ASSERT_TRUE(r.has_normals());
+  EXPECT_EQ(r.normal_faces, r.faces);
+  ASSERT_TRUE(r.has_colors());
+  for (std::size_t v = 0; v < m.positions.size(); ++v) {
+    EXPECT_TRUE(r.normals[v].isApprox(m.normals[v], 1e-6f)) << v;
+    EXPECT_TRUE(r.colors[v].isApprox(m.colors[v], 1e-6f)) << v;
+  }
+  EXPECT_FALSE(r.has_uvs());
+  // Size: header + 27 bytes per vertex (xyz, normal, rgb) + 13 per face.
+  const std::size_t body = m.positions.size() * 27 + m.faces.size() * 13;
+  ASSERT_GT(bytes.size(), body);
+  EXPECT_LT(bytes.size() - body, 400u);
+
+  // The cube's normals are per face corner: written without normals, geometry intact.
+  const Mesh cube = make_cube(2.0f);
+  write_ply(dir / "cube.ply", cube);
+  const Mesh rc = read_mesh(dir / "cube.ply");
+  EXPECT_FALSE(rc.has_normals());
+  EXPECT_FALSE(rc.has_colors());
+  EXPECT_EQ(rc.positions, cube.positions);
+  EXPECT_EQ(rc.faces, cube.faces);
+}
+
+TEST(WritePly, BadMeshOrDirectoryLeavesNoFile) {
+  TempDir dir;
+  EXPECT_THROW(write_ply(dir / "empty.ply", Mesh{}), InputError);
+  Mesh bad = make_icosphere(0);
+  bad.faces[3] = Eigen::Vector3i(0, 1, 999);
+  EXPECT_THROW(write_ply(dir / "bad.ply", bad), InputError);
+  EXPECT_THROW(write_ply(dir / "no_such_dir" / "m.ply", make_icosphere(0)), IoError);
+  EXPECT_TRUE(fs::is_empty(dir.path()));
 }
 
 }  // namespace

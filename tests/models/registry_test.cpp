@@ -7,6 +7,7 @@
 
 #include "core/error.hpp"
 #include "diffusion/schedule.hpp"
+#include "models/luminance_relief.hpp"
 
 namespace e3d {
 namespace {
@@ -62,7 +63,6 @@ TEST(Registry, BuiltinBackendRunsTheSampler) {
   config.exemplars = {test_image(20, 24)};
   const Backend b = make_backend("builtin", config);
   ASSERT_TRUE(b.codec && b.velocity);
-  EXPECT_EQ(b.normals, nullptr);
   SamplerOptions o = b.defaults;
   o.steps = 6;
   SamplerInput in;
@@ -82,6 +82,30 @@ TEST(Registry, BuiltinBackendRunsTheSampler) {
   }
   // Strength 0.5 on a clean image: the content is kept (mean abs change well below the range).
   EXPECT_LT(err / static_cast<double>(r.image.data().size()), 0.1);
+}
+
+// The builtin backend's normal predictor is the luminance relief one with its default options:
+// on the same input it gives exactly what a LuminanceReliefPredictor() gives, and a bright blob
+// comes out as a bump (not a flat or empty map).
+TEST(Registry, BuiltinNormalsAreLuminanceRelief) {
+  BackendConfig config;
+  config.self_exemplar_source = test_image(32, 32);
+  const Backend b = make_backend("builtin", config);
+  ASSERT_NE(b.normals, nullptr);
+  const auto* relief = dynamic_cast<const LuminanceReliefPredictor*>(b.normals.get());
+  ASSERT_NE(relief, nullptr);
+  EXPECT_EQ(relief->options().strength, LuminanceReliefOptions{}.strength);
+  Image rgb(40, 40, 3, 0.2f);
+  for (int y = 16; y < 24; ++y) {
+    for (int x = 16; x < 24; ++x) {
+      for (int c = 0; c < 3; ++c) rgb.at(y, x, c) = 0.9f;
+    }
+  }
+  const Image fg(40, 40, 1, 1.0f);
+  const Image n = b.normals->predict(rgb, fg);
+  EXPECT_EQ(n, LuminanceReliefPredictor().predict(rgb, fg));
+  EXPECT_GT(n.at(20, 24, 0), 0.2f);   // right edge of the bright square tilts right
+  EXPECT_LT(n.at(20, 15, 0), -0.2f);  // left edge tilts left
 }
 
 }  // namespace

@@ -11,7 +11,10 @@ function(e3d_add_test name)
   target_link_libraries(${name} PRIVATE elevate3d_options ${ARG_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE E3D_TEST_DATA_DIR="${E3D_TEST_DATA_DIR}"
     E3D_EXAMPLES_DIR="${E3D_EXAMPLES_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${name})
+  # Passive OpenMP waits: spinning idle threads doubled the CPU time of several binaries on two
+  # shared cores (and the suite runs tests in parallel).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS ${name} ENVIRONMENT OMP_WAIT_POLICY=passive)
 endfunction()
 
 add_subdirectory(core)

@@ -2,6 +2,7 @@
 add_library(elevate3d_texture STATIC
   projection_texture.cpp
   atlas.cpp
+  atlas_charts.cpp
   pack.cpp
   bake.cpp
   export.cpp

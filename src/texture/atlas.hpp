@@ -7,6 +7,16 @@
 // corner of texel (0, 0)), all inside [0, 1], per-chart vertices (a vertex on a chart border has
 // one UV per chart it belongs to), and no two charts overlap — with `gutter` texels between
 // charts at `resolution`.
+//
+// How (details in texture/atlas_charts.hpp): positions welded when bit-identical; charts grown
+// over edges shared by exactly two consistently oriented faces (non-manifold edges are chart
+// borders), then regrown twice from their central faces; each chart cut until it is a disk
+// (Euler characteristic 1) and kept under 50,000 faces; LSCM per chart in parallel, a chart with
+// a flip or L2 stretch above max_chart_stretch split in two and redone; pack_charts
+// (texture/pack.hpp) places them. Charts are mirrored once so that, in the v-down atlas, they
+// appear as seen from the front of their faces: a face's UV triangle (u, v) has a negative
+// signed area (u1 − u0)(v2 − v0) − (u2 − u0)(v1 − v0); AtlasStats::flipped_triangles counts the
+// faces with positive area where that fails.
 
 #include <cstdint>
 #include <vector>

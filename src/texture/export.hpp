@@ -27,8 +27,21 @@ struct ExportStats {
 };
 
 // `mesh` in the normalized frame, coloured by `source`. Returns the textured mesh in the frame of
-// `to_original` (the inverse of the input's normalization) — decimated, atlas UVs, one material
-// with the baked texture.
+// `to_original` (the inverse of the input's normalization):
+//   1. positions and faces (and the mesh's own normals) only: its UVs, materials and colours are
+//      dropped; sanitize_mesh drops degenerate faces;
+//   2. decimated with simplify_mesh (geometry/simplify.hpp) when above export_faces, retried with
+//      a lower target if meshopt stops above it (a warning if it still does);
+//   3. smooth vertex normals where the mesh has none;
+//   4. build_atlas with options.atlas, its resolution set to options.bake.resolution (the gutter
+//      is counted in texels of the baked texture), and with_atlas;
+//   5. bake_texture with options.bake (fill and padding included);
+//   6. one material "baked": the texture as opaque RGB (so the GLB writer declares it OPAQUE),
+//      wrap kClamp (the atlas is inside [0, 1]), factor 1; vertex colours dropped;
+//   7. to_original applied to the positions (normals unchanged by a uniform positive scale).
+// Write it with io/mesh_io.hpp write_mesh (.glb, or .obj + .mtl + PNG). Throws InputError for a
+// mesh without faces, export_faces < 1, a to_original without a finite positive scale, bake
+// options out of range, and whatever simplify_mesh, build_atlas and bake_texture throw.
 [[nodiscard]] Mesh make_export_mesh(const Mesh& mesh, const SurfaceColorSource& source,
                                     const Similarity& to_original,
                                     const ExportOptions& options = {},

@@ -55,6 +55,8 @@ int main(int argc, char** argv) {
   add("enhance", "Refine a 2D image with HFS-SDEdit, SDEdit or NC-SDEdit", e3d::cli::add_enhance);
   add("integrate", "Integrate a view-space normal map into a depth map and surface (BiNI)",
       e3d::cli::add_integrate);
+  add("refine", "Refine a textured model view by view (Elevate3D): texture and geometry",
+      e3d::cli::add_refine);
 
   try {
     app.parse(argc, argv);

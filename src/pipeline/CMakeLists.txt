@@ -6,3 +6,9 @@ add_library(elevate3d_pipeline STATIC
 target_link_libraries(elevate3d_pipeline
   PUBLIC elevate3d_core
   PRIVATE yaml-cpp)
+# The loop itself: every stage library below it.
+target_sources(elevate3d_pipeline PRIVATE refine.cpp)
+target_link_libraries(elevate3d_pipeline
+  PUBLIC elevate3d_texture elevate3d_views
+  PRIVATE elevate3d_geometry elevate3d_backends elevate3d_io elevate3d_render
+          nlohmann_json::nlohmann_json spdlog::spdlog opencv_core opencv_imgproc)

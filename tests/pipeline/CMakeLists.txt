@@ -4,3 +4,6 @@ e3d_add_test(test_config
 target_compile_definitions(test_config PRIVATE
   E3D_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs"
   E3D_BINARY_DIR="${CMAKE_CURRENT_BINARY_DIR}")
+e3d_add_test(test_refine
+  SOURCES refine_test.cpp
+  LIBS elevate3d_pipeline elevate3d_eval elevate3d_io elevate3d_render)

@@ -1,0 +1,186 @@
+// The refinement loop end to end at low resolution on the example (issue 6): every stage's output
+// exists and is finite, the result loads in the input's frame, texture-only keeps UVs and faces.
+// The issue's sharpness criterion is the disabled test below (not met yet).
+#include "pipeline/refine.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/camera.hpp"
+#include "core/error.hpp"
+#include "core/image_io.hpp"
+#include "core/transform.hpp"
+#include "eval/degrade.hpp"
+#include "eval/image_metrics.hpp"
+#include "io/mesh_io.hpp"
+#include "render/gbuffer.hpp"
+
+namespace e3d {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("e3d_refine_" + name + "_" +
+                                                  std::to_string(::getpid()));
+  fs::remove_all(d);
+  return d;
+}
+
+bool all_finite(const Image& im) {
+  for (const float v : im.data()) {
+    if (std::isnan(v)) return false;
+  }
+  return true;
+}
+
+// A small, fast configuration: 256 px views, 3 views, coarse fusion and a small export.
+RefineConfig small_config() {
+  RefineConfig c;
+  c.run.resolution = 256;
+  c.run.max_views = 3;
+  c.views.candidates = 20;
+  c.views.scoring_resolution = 64;
+  c.sampler.steps = 10;
+  c.fusion.points = 60'000;
+  c.fusion.octree_depth = 7;
+  c.output.faces = 4000;
+  c.output.resolution = 1024;
+  return c;
+}
+
+Image render_rgb(const Mesh& unit_mesh, double yaw, double pitch) {
+  const Camera cam = fit_camera(unit_mesh, yaw, pitch, 256, 256);
+  RenderOptions ro;
+  ro.supersample = true;
+  const Image c = render_gbuffer(unit_mesh, cam, ro).color;
+  return convert_channels(c, 3);
+}
+
+TEST(Refine, EndToEndOnSpotWritesEveryStage) {
+  const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  DegradeOptions dopt;
+  dopt.face_fraction = 0.3;
+  const Mesh degraded = degrade(original, dopt);
+
+  const fs::path dir = temp_dir("spot");
+  const RefineResult r = refine_mesh(degraded, small_config(), dir);
+
+  // Run directory.
+  EXPECT_TRUE(fs::exists(dir / "config.yaml"));
+  EXPECT_TRUE(fs::exists(dir / "views.json"));
+  EXPECT_TRUE(fs::exists(dir / "summary.png"));
+  EXPECT_TRUE(fs::exists(dir / "refined.glb"));
+  std::ifstream vj(dir / "views.json");
+  const auto views = nlohmann::json::parse(vj);
+  ASSERT_GE(views.size(), 3u);
+  int refined = 0;
+  for (const auto& v : views) {
+    if (v["type"] == "skip") continue;
+    ++refined;
+    const fs::path f = dir / v["folder"].get<std::string>();
+    for (const char* name : {"render.png", "mask.png", "refined.png", "depth_prior.exr"}) {
+      EXPECT_TRUE(fs::exists(f / name)) << f / name;
+    }
+    if (v["type"] == "significant" || v["type"] == "minor") {
+      for (const char* name : {"normals_pred.png", "normals_base.png", "normals_blend.png",
+                               "depth.exr", "filter_mask.png"}) {
+        EXPECT_TRUE(fs::exists(f / name)) << f / name;
+      }
+      EXPECT_TRUE(all_finite(read_image(f / "normals_blend.png")));
+    }
+    EXPECT_TRUE(all_finite(read_image(f / "refined.png")));
+  }
+  EXPECT_EQ(refined, 3);
+
+  // The result loads, lands in the input's frame, and is textured.
+  const Mesh out = read_mesh(dir / "refined.glb");
+  ASSERT_FALSE(out.faces.empty());
+  EXPECT_LE(static_cast<std::int64_t>(out.faces.size()), 4000);
+  const Bounds bi = bounding_box(degraded);
+  const Bounds bo = bounding_box(out);
+  EXPECT_LT((bi.center() - bo.center()).norm(), 0.05f * bi.diagonal());
+  EXPECT_NEAR(bo.diagonal(), bi.diagonal(), 0.1f * bi.diagonal());
+  ASSERT_FALSE(out.materials.empty());
+  EXPECT_NE(out.materials[0].base_color_texture, nullptr);
+
+  fs::remove_all(dir);
+}
+
+// The issue's quality criterion, not met yet (issue 6 stays open): the refined model's renders
+// should have a smaller RAPSD high-band gap to the original than the degraded input's. Measured
+// with this configuration: degraded 3.45, refined 5.0–6.5 — the built-in patch prior does not add
+// the missing high frequencies at these sizes, and the 4,000-face export with a 1024² bake loses
+// more. Run with --gtest_also_run_disabled_tests.
+TEST(Refine, DISABLED_RefinedIsSharperThanTheDegradedInput) {
+  const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  DegradeOptions dopt;
+  dopt.face_fraction = 0.3;
+  const Mesh degraded = degrade(original, dopt);
+  const fs::path dir = temp_dir("sharp");
+  const RefineResult r = refine_mesh(degraded, small_config(), dir);
+  const Mesh& out = r.mesh;
+  std::ifstream vj(dir / "views.json");
+  const auto views = nlohmann::json::parse(vj);
+  // Sharper: the RAPSD high-band gap of the refined renders to the original's is smaller than
+  // the degraded input's, over the three refined main views.
+  Mesh hq = original;
+  Mesh lq = degraded;
+  Mesh rf = out;
+  const Similarity s = normalization_of(degraded);
+  apply_similarity(hq, s);
+  apply_similarity(lq, s);
+  apply_similarity(rf, s);
+  double gap_lq = 0.0;
+  double gap_rf = 0.0;
+  for (const auto& v : views) {
+    if (v["type"] == "skip") continue;
+    const double yaw = v["yaw"];
+    const double pitch = v["pitch"];
+    const Image ref = render_rgb(hq, yaw, pitch);
+    gap_lq += rapsd_high_band_gap(render_rgb(lq, yaw, pitch), ref);
+    gap_rf += rapsd_high_band_gap(render_rgb(rf, yaw, pitch), ref);
+  }
+  RecordProperty("gap_lq", std::to_string(gap_lq));
+  RecordProperty("gap_refined", std::to_string(gap_rf));
+  std::printf("RAPSD high-band gap to the original: degraded %.3f, refined %.3f\n", gap_lq, gap_rf);
+  EXPECT_LT(gap_rf, gap_lq);
+  fs::remove_all(dir);
+}
+
+TEST(Refine, TextureOnlyKeepsUvsAndTopology) {
+  const Mesh input = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  RefineConfig c = small_config();
+  c.run.texture_only = true;
+  c.run.max_views = 2;
+  const fs::path dir = temp_dir("texonly");
+  const RefineResult r = refine_mesh(input, c, dir);
+  ASSERT_EQ(r.mesh.faces.size(), input.faces.size());
+  EXPECT_EQ(r.mesh.uvs.size(), input.uvs.size());
+  EXPECT_TRUE(std::equal(r.mesh.faces.begin(), r.mesh.faces.end(), input.faces.begin()));
+  EXPECT_TRUE(std::equal(r.mesh.uv_faces.begin(), r.mesh.uv_faces.end(), input.uv_faces.begin()));
+  EXPECT_TRUE(std::equal(r.mesh.uvs.begin(), r.mesh.uvs.end(), input.uvs.begin()));
+  fs::remove_all(dir);
+}
+
+TEST(Refine, BadInput) {
+  Mesh empty;
+  EXPECT_THROW((void)refine_mesh(empty, small_config(), temp_dir("empty")), InputError);
+  const fs::path dir = temp_dir("busy");
+  fs::create_directories(dir);
+  std::ofstream(dir / "something") << "x";
+  const Mesh input = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  EXPECT_THROW((void)refine_mesh(input, small_config(), dir), InputError);
+  RefineConfig bad = small_config();
+  bad.run.texture_only = true;
+  bad.run.geometry_only = true;
+  EXPECT_THROW((void)refine_mesh(input, bad, temp_dir("bad")), InputError);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace e3d

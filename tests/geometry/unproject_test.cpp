@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "../camera_fixture.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -14,15 +16,7 @@
 namespace e3d {
 namespace {
 
-Camera make_camera(double yaw, double pitch, int size, double half_extent) {
-  Camera c;
-  c.yaw_deg = yaw;
-  c.pitch_deg = pitch;
-  c.width = size;
-  c.height = size;
-  c.half_extent = half_extent;
-  return c;
-}
+using testing_fixture::make_camera;
 
 Eigen::Vector3d at3(const Image& im, int y, int x) {
   return {im.at(y, x, 0), im.at(y, x, 1), im.at(y, x, 2)};

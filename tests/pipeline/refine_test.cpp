@@ -61,11 +61,16 @@ Image render_rgb(const Mesh& unit_mesh, double yaw, double pitch) {
   return convert_channels(c, 3);
 }
 
-TEST(Refine, EndToEndOnSpotWritesEveryStage) {
-  const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+// The paper's degradation, at 30% of the faces (the test's small export keeps 4,000).
+Mesh degraded_copy(const Mesh& original) {
   DegradeOptions dopt;
   dopt.face_fraction = 0.3;
-  const Mesh degraded = degrade(original, dopt);
+  return degrade(original, dopt);
+}
+
+TEST(Refine, EndToEndOnSpotWritesEveryStage) {
+  const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+  const Mesh degraded = degraded_copy(original);
 
   const fs::path dir = temp_dir("spot");
   const RefineResult r = refine_mesh(degraded, small_config(), dir);
@@ -118,9 +123,7 @@ TEST(Refine, EndToEndOnSpotWritesEveryStage) {
 // more. Run with --gtest_also_run_disabled_tests.
 TEST(Refine, DISABLED_RefinedIsSharperThanTheDegradedInput) {
   const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
-  DegradeOptions dopt;
-  dopt.face_fraction = 0.3;
-  const Mesh degraded = degrade(original, dopt);
+  const Mesh degraded = degraded_copy(original);
   const fs::path dir = temp_dir("sharp");
   const RefineResult r = refine_mesh(degraded, small_config(), dir);
   const Mesh& out = r.mesh;

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "../camera_fixture.hpp"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <atomic>
@@ -23,15 +25,7 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr float kBackground4[4] = {1.0f, 1.0f, 1.0f, 0.0f};  // colour of background pixels
 
-Camera make_camera(double yaw, double pitch, int size, double half_extent) {
-  Camera c;
-  c.yaw_deg = yaw;
-  c.pitch_deg = pitch;
-  c.width = size;
-  c.height = size;
-  c.half_extent = half_extent;
-  return c;
-}
+using testing_fixture::make_camera;
 
 // The ray of pixel (x, y), as the renderer documents it.
 struct Ray {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "../camera_fixture.hpp"
+
 #include <Eigen/Dense>
 #include <cmath>
 #include <cstdio>
@@ -22,15 +24,7 @@ namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-Camera make_camera(double yaw, double pitch, int size, double half_extent) {
-  Camera c;
-  c.yaw_deg = yaw;
-  c.pitch_deg = pitch;
-  c.width = size;
-  c.height = size;
-  c.half_extent = half_extent;
-  return c;
-}
+using testing_fixture::make_camera;
 
 // An image of one colour on the foreground of `g` (alpha 1), white with alpha 0 elsewhere.
 Image flat_image(const GBuffer& g, const Eigen::Vector3f& rgb) {

@@ -30,3 +30,8 @@ add_executable(bench_atlas atlas.cpp)
 target_link_libraries(bench_atlas PRIVATE
   elevate3d_options elevate3d_texture elevate3d_io OpenMP::OpenMP_CXX)
 target_compile_definitions(bench_atlas PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
+# The refinement loop per stage and view (pipeline/refine.hpp) on the example.
+add_executable(bench_refine refine.cpp)
+target_link_libraries(bench_refine PRIVATE elevate3d_options elevate3d_pipeline elevate3d_io)
+target_compile_definitions(bench_refine PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")

@@ -398,6 +398,17 @@ TEST(Bini, LargeLambdaFollowsPrior) {
   EXPECT_GT(c1.max_error, 1e-3 * c.extent);
 }
 
+// Normals all facing the camera (wrong everywhere but at the cap's centre) over the sphere cap,
+// with the sphere's rendered depth as the prior.
+BiniInput wrong_normals_with_sphere_prior(const SphereFixture& s) {
+  BiniInput in;
+  in.normals = Image(s.size, s.size, 3, 0.0f);
+  for (std::size_t i = 0; i < s.cap.size(); ++i) in.normals.data()[3 * i + 2] = 1.0f;
+  in.mask = from_mask(s.cap, s.size, s.size);
+  in.prior_depth = s.gb.depth;
+  return in;
+}
+
 // Robustness (paper A.6): normals that carry no shape (all facing the camera) with the prior of
 // a sphere at the default λ1 = 0.008 give a surface that stays near the sphere (flattened, not
 // flat). The solution is the prior screened-Poisson-smoothed over ~1/√λ1 ≈ 11 px, so the bound is
@@ -406,11 +417,7 @@ TEST(Bini, LargeLambdaFollowsPrior) {
 // give a flat disc, off by the whole range.
 TEST(Bini, WrongNormalsStayNearSpherePrior) {
   SphereFixture s;
-  BiniInput in;
-  in.normals = Image(s.size, s.size, 3, 0.0f);
-  for (std::size_t i = 0; i < s.cap.size(); ++i) in.normals.data()[3 * i + 2] = 1.0f;
-  in.mask = from_mask(s.cap, s.size, s.size);
-  in.prior_depth = s.gb.depth;
+  BiniInput in = wrong_normals_with_sphere_prior(s);
   const BiniResult r = integrate_bini(in, options_for(s.cam));
   const Comparison c = compare(r.depth, s.gb.depth, s.cap, /*absolute=*/true);
   double mean_error = 0.0;
@@ -436,11 +443,7 @@ TEST(Bini, WrongNormalsStayNearSpherePrior) {
 // The kept mask adds λ2 on its pixels: there the result is pulled closer to the prior.
 TEST(Bini, KeptMaskPullsTowardPrior) {
   SphereFixture s;
-  BiniInput in;
-  in.normals = Image(s.size, s.size, 3, 0.0f);
-  for (std::size_t i = 0; i < s.cap.size(); ++i) in.normals.data()[3 * i + 2] = 1.0f;
-  in.mask = from_mask(s.cap, s.size, s.size);
-  in.prior_depth = s.gb.depth;
+  BiniInput in = wrong_normals_with_sphere_prior(s);
   const BiniResult without = integrate_bini(in, options_for(s.cam));
   in.kept_mask = in.mask;
   const BiniResult with = integrate_bini(in, options_for(s.cam));

@@ -18,29 +18,13 @@
 #include "io/mesh_io.hpp"
 #include "render/gbuffer.hpp"
 
+#include "affine_source.hpp"
+
 namespace e3d {
 namespace {
 
-// The test's colour field: affine in the position, so that interpolating a triangle's corners
-// and evaluating at the interpolated point agree exactly.
-Eigen::Vector3f affine_color(const Eigen::Vector3f& p) {
-  return Eigen::Vector3f(0.5f + 0.4f * p.x(), 0.5f + 0.3f * p.y() - 0.1f * p.z(),
-                         0.5f + 0.4f * p.z() + 0.1f * p.x());
-}
-
-// A SurfaceColorSource with that colour, alpha 0 (unseen) where `unseen` says so.
-class PositionColor final : public SurfaceColorSource {
- public:
-  std::function<bool(const Eigen::Vector3f&)> unseen;
-  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f>,
-              std::span<Eigen::Vector4f> out) const override {
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      const bool hidden = unseen && unseen(points[i]);
-      const Eigen::Vector3f c = affine_color(points[i]);
-      out[i] = hidden ? Eigen::Vector4f::Zero() : Eigen::Vector4f(c.x(), c.y(), c.z(), 1.0f);
-    }
-  }
-};
+using testing_fixture::affine_color;
+using testing_fixture::PositionColor;
 
 // The quad of make_quad mapped into UV [lo, hi]², so that its chart leaves an empty border.
 Mesh quad_in(float lo, float hi, int n = 1) {
@@ -402,20 +386,7 @@ TEST(BakeIntoInputUvs, SpotKeepsItsBuffersAndShowsTheSourceWhenRendered) {
   const MeshRenderer renderer(baked);
   for (const double yaw : {30.0, 200.0}) {
     const Camera cam = fit_camera(spot, yaw, 20.0, 256, 256);
-    const GBuffer g = renderer.render(cam);
-    double se = 0.0;
-    std::int64_t n = 0;
-    for (int y = 0; y < 256; ++y) {
-      for (int x = 0; x < 256; ++x) {
-        if (g.foreground.at(y, x) < 0.5f) continue;
-        const float* p = g.position.pixel(y, x);
-        const Eigen::Vector3f want = affine_color({p[0], p[1], p[2]});
-        for (int c = 0; c < 3; ++c) se += std::pow(g.color.at(y, x, c) - want[c], 2.0);
-        n += 3;
-      }
-    }
-    const double psnr = 10.0 * std::log10(static_cast<double>(n) / se);
-    EXPECT_GT(psnr, 40.0) << "yaw " << yaw;
+    EXPECT_GT(testing_fixture::psnr_against_affine(renderer.render(cam)), 40.0) << "yaw " << yaw;
   }
 }
 

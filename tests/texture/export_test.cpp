@@ -25,27 +25,14 @@
 #include "render/gbuffer.hpp"
 #include "texture/projection_texture.hpp"
 
+#include "affine_source.hpp"
+
 namespace e3d {
 namespace {
 
 namespace fs = std::filesystem;
 
-// Colour affine in the position (as in bake_test.cpp), alpha 1 everywhere.
-Eigen::Vector3f affine_color(const Eigen::Vector3f& p) {
-  return Eigen::Vector3f(0.5f + 0.4f * p.x(), 0.5f + 0.3f * p.y() - 0.1f * p.z(),
-                         0.5f + 0.4f * p.z() + 0.1f * p.x());
-}
-
-class PositionColor final : public SurfaceColorSource {
- public:
-  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f>,
-              std::span<Eigen::Vector4f> out) const override {
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      const Eigen::Vector3f c = affine_color(points[i]);
-      out[i] = Eigen::Vector4f(c.x(), c.y(), c.z(), 1.0f);
-    }
-  }
-};
+using testing_fixture::PositionColor;
 
 fs::path temp_dir(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / ("e3d_export_test_" + name);
@@ -109,19 +96,7 @@ TEST(MakeExportMesh, DecimatesBakesAndReturnsToTheOriginalFrame) {
   apply_similarity(back, spot.to_original.inverse());
   const MeshRenderer renderer(back);
   const Camera cam = fit_camera(back, 60.0, 25.0, 256, 256);
-  const GBuffer g = renderer.render(cam);
-  double se = 0.0;
-  std::int64_t n = 0;
-  for (int y = 0; y < 256; ++y) {
-    for (int x = 0; x < 256; ++x) {
-      if (g.foreground.at(y, x) < 0.5f) continue;
-      const float* p = g.position.pixel(y, x);
-      const Eigen::Vector3f want = affine_color({p[0], p[1], p[2]});
-      for (int c = 0; c < 3; ++c) se += std::pow(g.color.at(y, x, c) - want[c], 2.0);
-      n += 3;
-    }
-  }
-  EXPECT_GT(10.0 * std::log10(static_cast<double>(n) / se), 40.0);
+  EXPECT_GT(testing_fixture::psnr_against_affine(renderer.render(cam)), 40.0);
 
   // Written as GLB and read back: same faces and texture.
   const fs::path dir = temp_dir("glb");

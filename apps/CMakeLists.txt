@@ -6,6 +6,9 @@ add_executable(elevate3d
   integrate.cpp
   refine.cpp
   render.cpp
+  eval.cpp
+  benchmark.cpp
+  serve.cpp
 )
 target_include_directories(elevate3d PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(elevate3d PRIVATE

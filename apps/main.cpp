@@ -57,6 +57,12 @@ int main(int argc, char** argv) {
       e3d::cli::add_integrate);
   add("refine", "Refine a textured model view by view (Elevate3D): texture and geometry",
       e3d::cli::add_refine);
+  add("eval", "Measure a refinement: texture and geometry metrics of LQ and refined against HQ",
+      e3d::cli::add_eval);
+  add("benchmark", "Degrade, refine (several variants) and evaluate every model of a folder",
+      e3d::cli::add_benchmark);
+  add("serve", "Serve the built-in models over the Open Inference Protocol (KServe v2 REST)",
+      e3d::cli::add_serve);
 
   try {
     app.parse(argc, argv);

@@ -14,3 +14,15 @@ add_dependencies(test_integrate_cli elevate3d)
 e3d_add_test(test_refine_cli SOURCES refine_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_refine_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_refine_cli elevate3d)
+# `elevate3d eval` end to end on spot at low resolution, and its refusals (issue 7).
+e3d_add_test(test_eval_cli SOURCES eval_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_eval_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_eval_cli elevate3d)
+# `elevate3d benchmark` on two tiny assets at a very low resolution (issue 7).
+e3d_add_test(test_benchmark_cli SOURCES benchmark_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_benchmark_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_benchmark_cli elevate3d)
+# `elevate3d serve` and `--backend remote` end to end over loopback (issue 8).
+e3d_add_test(test_serve_cli SOURCES serve_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_serve_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_serve_cli elevate3d)

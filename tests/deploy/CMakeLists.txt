@@ -1,0 +1,1 @@
+# Tests of the GPU worker (deploy/flux-worker) with its stand-in models (issue 8).

@@ -1,0 +1,410 @@
+#!/usr/bin/env python3
+"""elevate3d GPU worker: serves FLUX.1-Depth-dev and Marigold-E2E normals over the Open Inference
+Protocol (KServe v2 REST), the tensor contract of issue 8 (see contract.py).
+
+Endpoints:
+  GET  /v2/health/live, /v2/health/ready      200 {"live"|"ready": true}
+  GET  /v2                                    server metadata
+  GET  /v2/models/{name}[/versions/1]         model metadata (inputs/outputs, dtypes, shapes)
+  GET  /v2/models/{name}[/versions/1]/ready   200 {"name": ..., "ready": true}
+  POST /v2/models/{name}[/versions/1]/infer   inference, JSON or binary tensor extension
+Errors are JSON {"error": "..."} with a 4xx status for a bad request (400 malformed, 404 unknown
+model or path, 405 method, 411 no Content-Length, 413 body too large) and 500 when a model fails.
+
+Only the standard library's http.server and numpy are needed for the server and the stand-in
+models (--stand-in); the real models (models_flux.py, models_marigold.py) are imported only
+without --stand-in and need torch, diffusers and a GPU (requirements.txt).
+"""
+
+import argparse
+import hmac
+import json
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import contract  # noqa: E402
+import protocol  # noqa: E402
+from protocol import ProtocolError  # noqa: E402
+
+SERVER_NAME = "elevate3d-flux-worker"
+SERVER_VERSION = "1.0"
+# A body this much larger than the limit is still read (and dropped) before answering 413, so
+# that the client sees the answer instead of a reset connection; beyond it the connection closes.
+DRAIN_LIMIT = 64 << 20
+
+
+class Worker:
+    """The served models plus what the handlers share: the size limit and the inference lock."""
+
+    def __init__(self, models, max_body_bytes, serialize, quiet, token=None):
+        self.models = models
+        # When set, every request but the health checks needs "Authorization: Bearer <token>".
+        self.token = token
+        self.max_body_bytes = max_body_bytes
+        # Real models share one GPU: run one inference at a time. The stand-ins are pure functions.
+        self.lock = threading.Lock() if serialize else None
+        self.quiet = quiet
+
+
+def _split_model_path(parts):
+    """parts after /v2/models: [name] or [name, versions, v] plus an optional action."""
+    if not parts or not parts[0]:
+        return None
+    name, rest = parts[0], parts[1:]
+    if len(rest) >= 2 and rest[0] == "versions":
+        if rest[1] != "1":
+            raise ProtocolError(404, f"model '{name}' has only version 1, not '{rest[1]}'")
+        rest = rest[2:]
+    if len(rest) > 1:
+        return None
+    return name, (rest[0] if rest else "")
+
+
+class Handler(BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"
+    server_version = f"{SERVER_NAME}/{SERVER_VERSION}"
+    # A client that stops sending mid-request is dropped after this many seconds.
+    timeout = 120
+
+    def setup(self):
+        super().setup()
+        # Headers and body go out in separate writes; without TCP_NODELAY, Nagle's algorithm
+        # and the client's delayed ACK add ~40 ms to every response.
+        self.connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    @property
+    def worker(self):
+        return self.server.worker
+
+    def log_message(self, fmt, *args):
+        if not self.worker.quiet:
+            sys.stderr.write(f"{self.address_string()} {fmt % args}\n")
+
+    # --- responses -------------------------------------------------------------------------
+    def _send(self, status, body, content_type="application/json", extra=None):
+        self.send_response(status)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Content-Length", str(len(body)))
+        for key, value in (extra or {}).items():
+            self.send_header(key, value)
+        if self.close_connection:
+            self.send_header("Connection", "close")
+        self.end_headers()
+        if self.command != "HEAD":
+            self.wfile.write(body)
+
+    def _send_json(self, status, obj):
+        self._send(status, json.dumps(obj, separators=(",", ":")).encode("utf-8"))
+
+    def _send_error_json(self, status, message):
+        self._send_json(status, {"error": message})
+
+    # --- request body ------------------------------------------------------------------------
+    def _read_body(self):
+        if "chunked" in self.headers.get("Transfer-Encoding", "").lower():
+            self.close_connection = True
+            raise ProtocolError(411, "chunked requests are not supported; send Content-Length")
+        length_text = self.headers.get("Content-Length")
+        if length_text is None:
+            self.close_connection = True
+            raise ProtocolError(411, "the request needs a Content-Length header")
+        try:
+            length = int(length_text)
+            if length < 0:
+                raise ValueError
+        except ValueError:
+            self.close_connection = True
+            raise ProtocolError(400, f"bad Content-Length {length_text!r}") from None
+        if length > self.worker.max_body_bytes:
+            if length - self.worker.max_body_bytes <= DRAIN_LIMIT:
+                self._drain(length)
+            else:
+                self.close_connection = True
+            raise ProtocolError(413, f"request body of {length} bytes exceeds the limit of "
+                                f"{self.worker.max_body_bytes} bytes (--max-body-bytes)")
+        # One allocation, filled in place: tensors are decoded from it without another copy.
+        body = bytearray(length)
+        view = memoryview(body)
+        got = 0
+        while got < length:
+            n = self.rfile.readinto(view[got:])
+            if not n:
+                self.close_connection = True
+                raise ProtocolError(400, f"request body ended after {got} of {length} bytes")
+            got += n
+        return body
+
+    def _drain(self, length):
+        left = length
+        while left > 0:
+            chunk = self.rfile.read(min(left, 1 << 20))
+            if not chunk:
+                self.close_connection = True
+                return
+            left -= len(chunk)
+
+    # --- routing -----------------------------------------------------------------------------
+    def _route(self):
+        path = self.path.split("?", 1)[0].rstrip("/")
+        parts = path.split("/")[1:]  # leading '/'
+        if not parts or parts[0] != "v2":
+            raise ProtocolError(404, f"no such endpoint '{self.path}'; the API is under /v2")
+        return parts[1:]
+
+    def do_GET(self):
+        self._handle(self._get)
+
+    def do_HEAD(self):
+        self._handle(self._get)
+
+    def do_POST(self):
+        self._handle(self._post)
+
+    def do_PUT(self):
+        self._handle(self._not_allowed)
+
+    def do_DELETE(self):
+        self._handle(self._not_allowed)
+
+    def _not_allowed(self):
+        self.close_connection = True
+        raise ProtocolError(405, f"method {self.command} is not supported")
+
+    def _check_token(self):
+        token = self.worker.token
+        if token is None or self.path.split("?", 1)[0].rstrip("/") in ("/v2/health/live",
+                                                                         "/v2/health/ready"):
+            return
+        given = self.headers.get("Authorization", "")
+        if not hmac.compare_digest(given.encode(), f"Bearer {token}".encode()):
+            if self.command == "POST":
+                self._read_body_or_close()
+            raise ProtocolError(401, "missing or wrong bearer token (Authorization: Bearer ...)")
+
+    def _handle(self, action):
+        try:
+            self._check_token()
+            action()
+        except ProtocolError as err:
+            self._send_error_json(err.status, err.message)
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            # The client went away or stalled past `timeout`: nothing can be answered.
+            self.close_connection = True
+        except Exception as err:  # a model failure must not take the server down
+            self._send_error_json(500, f"internal error: {type(err).__name__}: {err}")
+
+    def _model(self, name):
+        model = self.worker.models.get(name)
+        if model is None:
+            raise ProtocolError(404, f"unknown model '{name}'; this worker serves "
+                                f"{', '.join(sorted(self.worker.models))}")
+        return model
+
+    def _get(self):
+        parts = self._route()
+        if parts in ([], [""]):
+            self._send_json(200, {"name": SERVER_NAME, "version": SERVER_VERSION,
+                                  "extensions": ["binary_tensor_data"]})
+            return
+        if parts == ["health", "live"]:
+            self._send_json(200, {"live": True})
+            return
+        if parts == ["health", "ready"]:
+            self._send_json(200, {"ready": True})
+            return
+        if parts[0] == "models":
+            split = _split_model_path(parts[1:])
+            if split is not None:
+                name, action = split
+                model = self._model(name)
+                if action == "":
+                    self._send_json(200, model.metadata())
+                    return
+                if action == "ready":
+                    self._send_json(200, {"name": name, "ready": True})
+                    return
+                if action == "infer":
+                    raise ProtocolError(405, "inference needs POST")
+        raise ProtocolError(404, f"no such endpoint '{self.path}'")
+
+    def _post(self):
+        parts = self._route()
+        split = _split_model_path(parts[1:]) if parts and parts[0] == "models" else None
+        if split is None or split[1] != "infer":
+            self._read_body_or_close()
+            raise ProtocolError(404, f"no such endpoint '{self.path}'; POST "
+                                f"/v2/models/NAME/infer")
+        model = self.worker.models.get(split[0])
+        body = self._read_body()
+        if model is None:
+            self._model(split[0])  # raises 404 with the list of models
+        header_length = self._header_length(len(body))
+        inputs, request = protocol.parse_request(body, header_length, model.inputs)
+        selection = protocol.requested_outputs(request, model.outputs)
+        request_id = request.get("id")
+        if request_id is not None and not isinstance(request_id, str):
+            raise ProtocolError(400, "'id' must be a string")
+        start = time.perf_counter()
+        if self.worker.lock is not None:
+            with self.worker.lock:
+                outputs = model.infer(inputs)
+        else:
+            outputs = model.infer(inputs)
+        elapsed = time.perf_counter() - start
+        body, out_header = protocol.encode_response(model.name, request_id, outputs, selection,
+                                                    model.outputs)
+        extra = {"X-Inference-Seconds": f"{elapsed:.6f}"}
+        if out_header is None:
+            self._send(200, body, extra=extra)
+        else:
+            extra["Inference-Header-Content-Length"] = str(out_header)
+            self._send(200, body, content_type="application/octet-stream", extra=extra)
+
+    def _read_body_or_close(self):
+        try:
+            self._read_body()
+        except ProtocolError:
+            self.close_connection = True
+
+    def _header_length(self, body_length):
+        text = self.headers.get("Inference-Header-Content-Length")
+        if text is None:
+            return None
+        try:
+            value = int(text)
+        except ValueError:
+            raise ProtocolError(400, f"Inference-Header-Content-Length {text!r} is not an "
+                                f"integer") from None
+        if value < 0 or value > body_length:
+            raise ProtocolError(400, f"Inference-Header-Content-Length {value} is outside the "
+                                f"body of {body_length} bytes")
+        return value
+
+
+class Server(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+
+def load_models(args):
+    names = [n.strip() for n in args.models.split(",") if n.strip()]
+    unknown = [n for n in names if n not in contract.NAMES]
+    if unknown:
+        raise SystemExit(f"--models: unknown model(s) {', '.join(unknown)}; choose from "
+                         f"{', '.join(contract.NAMES)}")
+    if args.stand_in:
+        import standin
+
+        length, width = args.stand_in_text_shape
+        models = standin.build(control=not args.stand_in_no_control, length=length, width=width,
+                               pooled=args.stand_in_pooled)
+    else:
+        models = {}
+        flux_names = [n for n in names if n.startswith("flux_")]
+        if flux_names:
+            import models_flux
+
+            models.update(models_flux.build(args.flux_model, args.device, args.quantize,
+                                            args.cpu_offload, flux_names,
+                                            vae_tiling=args.vae_tiling))
+        if "normals" in names:
+            import models_marigold
+
+            models.update(models_marigold.build(args.normals_model, args.device,
+                                                args.normals_dtype, args.processing_resolution))
+    return {n: m for n, m in models.items() if n in names}
+
+
+def parse_args(argv):
+    def text_shape(value):
+        try:
+            length, width = (int(v) for v in value.lower().split("x"))
+            if length <= 0 or width <= 0:
+                raise ValueError
+        except ValueError:
+            raise argparse.ArgumentTypeError("expected LxD, e.g. 512x4096") from None
+        return length, width
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to bind (default loopback; 0.0.0.0 to serve a network)")
+    parser.add_argument("--port", type=int, default=8000, help="0 picks a free port")
+    parser.add_argument("--port-file", help="also write the bound port to this file")
+    parser.add_argument("--models", default=",".join(contract.NAMES),
+                        help="comma-separated subset of models to serve")
+    parser.add_argument("--max-body-bytes", type=int, default=512 << 20,
+                        help="largest request body accepted (default 512 MiB)")
+    parser.add_argument("--quiet", action="store_true", help="no per-request log lines")
+    parser.add_argument("--stand-in", action="store_true",
+                        help="serve the closed-form numpy stand-ins (standin.py), no GPU")
+    parser.add_argument("--stand-in-text-shape", type=text_shape, default=(512, 4096),
+                        help="stand-in prompt_embeds L x D (default 512x4096, FLUX's)")
+    parser.add_argument("--stand-in-pooled", type=int, default=768,
+                        help="stand-in pooled_prompt_embeds width (default 768)")
+    parser.add_argument("--stand-in-no-control", action="store_true",
+                        help="stand-in velocity without a depth-control latent (K = 4C)")
+    parser.add_argument("--flux-model", default="black-forest-labs/FLUX.1-Depth-dev",
+                        help="Hugging Face id or local folder of a FluxControlPipeline")
+    parser.add_argument("--normals-model", default="GonzaloMG/marigold-e2e-ft-normals",
+                        help="Hugging Face id or local folder of Marigold-E2E-FT normals")
+    parser.add_argument("--device", default="cuda")
+    parser.add_argument("--quantize", choices=["none", "int8"], default="none",
+                        help="int8 weights (bitsandbytes) for the FLUX transformer and T5")
+    parser.add_argument("--cpu-offload", action="store_true",
+                        help="keep FLUX components on the CPU until used (smaller GPUs, slower)")
+    parser.add_argument("--vae-tiling", action="store_true",
+                        help="decode/encode large images in tiles (less GPU memory, seams "
+                             "possible)")
+    parser.add_argument("--token-env",
+                        help="environment variable holding a bearer token every request except "
+                             "the health checks must carry")
+    parser.add_argument("--normals-dtype", choices=["fp32", "bf16", "fp16"], default="fp32")
+    parser.add_argument("--processing-resolution", type=int, default=768,
+                        help="Marigold processing resolution (longer side; default 768)")
+    return parser.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    token = None
+    if args.token_env:
+        token = os.environ.get(args.token_env)
+        if not token:
+            raise SystemExit(f"--token-env {args.token_env}: that environment variable is unset "
+                             f"or empty")
+    models = load_models(args)
+    worker = Worker(models, args.max_body_bytes, serialize=not args.stand_in, quiet=args.quiet,
+                    token=token)
+    server = Server((args.host, args.port), Handler)
+    server.worker = worker
+    host, port = server.server_address[:2]
+    if args.port_file:
+        tmp = f"{args.port_file}.tmp"
+        with open(tmp, "w") as out:
+            out.write(f"{port}\n")
+        os.replace(tmp, args.port_file)
+    kind = "stand-in" if args.stand_in else "real"
+    print(f"{SERVER_NAME} listening on http://{host}:{port} ({kind} models: "
+          f"{', '.join(sorted(models))})", flush=True)
+
+    def stop(signum, frame):
+        threading.Thread(target=server.shutdown, daemon=True).start()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    try:
+        server.serve_forever(poll_interval=0.2)
+    finally:
+        server.server_close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -68,6 +68,24 @@ void check_options(const PatchPriorOptions& o) {
           "fast-search options (pca_dims, clusters, probes, neighbours) must be ≥ 1");
 }
 
+// Aggregation weight of a patch's pixel k ∈ [0, p) along one axis for positions on a stride-s grid:
+// the box of width p − s + 1 convolved with the box of width s, a trapezoid (s = 3, p = 7:
+// 1 2 3 3 3 2 1). Its copies shifted by multiples of s sum to the same value at every pixel, so
+// every pixel phase of the grid is averaged alike; with equal weights (the plain average) pixels
+// are covered by 3, 2, 2 patches per axis in turn at s = 3, p = 7, and the output carries a
+// 3-pixel grid pattern of alternating smoothing. Stride 1 (and s > p) gives equal weights: the
+// plain average.
+std::vector<double> stride_window(int p, int s) {
+  std::vector<double> win(static_cast<std::size_t>(p), 1.0);
+  if (s <= 1 || s > p) return win;
+  for (int k = 0; k < p; ++k) {
+    int n = 0;
+    for (int j = 0; j < s; ++j) n += (k - j >= 0 && k - j <= p - s) ? 1 : 0;
+    win[static_cast<std::size_t>(k)] = static_cast<double>(n);
+  }
+  return win;
+}
+
 // Positions along one axis for average aggregation: 0, s, 2s, … and always the last, n − p.
 std::vector<int> grid_positions(int n, int p, int stride) {
   std::vector<int> pos;
@@ -424,12 +442,13 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
     return x0;
   }
 
-  // Average over every grid position covering the pixel. Posterior means are computed in
-  // parallel per chunk of position rows, then added serially, so the sum order is fixed.
+  // Weighted average over every grid position covering the pixel. Posterior means are computed
+  // in parallel per chunk of position rows, then added serially, so the sum order is fixed.
   const std::vector<int> ys = grid_positions(h, p, options_.stride);
   const std::vector<int> xs = grid_positions(w, p, options_.stride);
+  const std::vector<double> win = stride_window(p, options_.stride);
   std::vector<double> acc(x0.size(), 0.0);
-  std::vector<int> hits(static_cast<std::size_t>(h) * static_cast<std::size_t>(w), 0);
+  std::vector<double> hits(static_cast<std::size_t>(h) * static_cast<std::size_t>(w), 0.0);
   constexpr std::size_t kChunkRows = 8;
   const int row = p * c;
   for (std::size_t i0 = 0; i0 < ys.size(); i0 += kChunkRows) {
@@ -448,10 +467,15 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
                           static_cast<std::size_t>(qx)) *
                              static_cast<std::size_t>(c);
         const float* src = mp + dy * row;
-        for (int k = 0; k < row; ++k) dst[k] += src[k];
-        int* hit = hits.data() + static_cast<std::size_t>(qy + dy) * static_cast<std::size_t>(w) +
-                   static_cast<std::size_t>(qx);
-        for (int k = 0; k < p; ++k) ++hit[k];
+        const double wy = win[static_cast<std::size_t>(dy)];
+        double* hit = hits.data() +
+                      static_cast<std::size_t>(qy + dy) * static_cast<std::size_t>(w) +
+                      static_cast<std::size_t>(qx);
+        for (int dx = 0; dx < p; ++dx) {
+          const double wgt = wy * win[static_cast<std::size_t>(dx)];
+          for (int k = 0; k < c; ++k) dst[dx * c + k] += wgt * src[dx * c + k];
+          hit[dx] += wgt;
+        }
       }
     }
   }

@@ -19,6 +19,15 @@
 //            pixel, clamped to the valid range near the border (so border pixels read off-centre);
 //   average  x̂0(pixel) = mean of m_q[pixel − q] over all valid positions q (on the stride grid)
 //            whose patch covers the pixel — less of the patch-mosaic look, at the same cost.
+//            With stride s > 1 the mean is weighted by a separable trapezoid over the patch,
+//            the box of width p − s + 1 convolved with the box of width s (s = 3, p = 7:
+//            1 2 3 3 3 2 1 per axis), whose copies on the stride grid sum to the same weight at
+//            every pixel; stride 1 (and s > p) is the plain mean. With equal weights at s = 3
+//            pixels were covered by 3, 2, 2 patches per axis in turn and the output carried a
+//            3-pixel grid of alternating smoothing (flat interior of a σ = 4 px blurred disk,
+//            builtin defaults at N = 10: the 9 grid phases' means spread by 0.0022 and the mean
+//            |Laplacian| was 0.0077; trapezoid: 0.0010 and 0.0039), spurious power near ⅓
+//            cycle per pixel that lowered the RAPSD gap without adding detail.
 //            Denoising RMSE of the two is within 5% (64² procedural texture, exact search:
 //            σ = 0.2: 0.167 both; σ = 0.5: centre 0.231, average 0.243), and stride 2 changes
 //            it by < 1%; average is the default for its smoother look (not yet benchmarked).

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -70,7 +71,60 @@ void check_depth(const Camera& camera, const Image& depth) {
 
 bool finite(double v) { return std::isfinite(v); }
 
+// Catmull-Rom weights of the taps at −1, 0, 1, 2 for a sample at fraction t ∈ [0, 1) past tap 0
+// (the cubic convolution kernel with a = −1/2, Keys 1981, eq. 15): reproduces linear images
+// exactly, like bilinear, and keeps more of the frequencies near Nyquist.
+void catmull_rom_weights(float t, float w[4]) {
+  const float t2 = t * t;
+  const float t3 = t2 * t;
+  w[0] = 0.5f * (-t3 + 2.0f * t2 - t);
+  w[1] = 0.5f * (3.0f * t3 - 5.0f * t2 + 2.0f);
+  w[2] = 0.5f * (-3.0f * t3 + 4.0f * t2 + t);
+  w[3] = 0.5f * (t3 - t2);
+}
+
 }  // namespace
+
+// Replaces `rgb` (the bilinear colour) with the Catmull-Rom colour when all 16 taps of the 4×4
+// footprint around (x0 + ax, y0 + ay) lie inside the image, are fully covered (alpha 1) and agree
+// with the point's tangent plane (the bilinear rule of the header, per tap); otherwise — near a
+// silhouette, an occluder or the image border — keeps the bilinear colour. Clamped to [0, 1]
+// (the cubic overshoots at steps).
+void ProjectionTexture::catmull_rom(const ProjectionView& view, const Frame& fr, float ax, float ay,
+                                    int x0, int y0, float z, float gx, float gy, float rgb[3]) {
+  const int width = view.camera.width;
+  const int height = view.camera.height;
+  if (x0 < 1 || y0 < 1 || x0 + 2 >= width || y0 + 2 >= height) return;
+  float wx[4];
+  float wy[4];
+  catmull_rom_weights(ax, wx);
+  catmull_rom_weights(ay, wy);
+  const float* image = view.image.data().data();
+  const float* depth = view.depth.data().data();
+  // Σ w (c − c_base) + c_base, with c_base the tap at (x0, y0): the weights sum to 1 only up to
+  // rounding, and this way a uniform region stays exactly its colour.
+  const float* base = image + 4 * (static_cast<std::size_t>(y0) * static_cast<std::size_t>(width) +
+                                   static_cast<std::size_t>(x0));
+  float sum[3] = {0.0f, 0.0f, 0.0f};
+  for (int j = 0; j < 4; ++j) {
+    const int yi = y0 - 1 + j;
+    for (int i = 0; i < 4; ++i) {
+      const int xi = x0 - 1 + i;
+      const std::size_t idx = static_cast<std::size_t>(yi) * static_cast<std::size_t>(width) +
+                              static_cast<std::size_t>(xi);
+      const float* c = image + 4 * idx;
+      if (!(c[3] >= 1.0f)) return;
+      const float z_hat =
+          z + gx * (static_cast<float>(i - 1) - ax) + gy * (static_cast<float>(j - 1) - ay);
+      if (!(std::abs(depth[idx] - z_hat) <= fr.tolerance)) return;
+      const float b = wx[i] * wy[j];
+      sum[0] += b * (c[0] - base[0]);
+      sum[1] += b * (c[1] - base[1]);
+      sum[2] += b * (c[2] - base[2]);
+    }
+  }
+  for (int ch = 0; ch < 3; ++ch) rgb[ch] = std::clamp(base[ch] + sum[ch], 0.0f, 1.0f);
+}
 
 double smoothstep(double edge0, double edge1, double x) {
   if (!(x > edge0)) return 0.0;  // also NaN
@@ -226,8 +280,14 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
       rgb[2] += b * c[2];
     }
     if (!(a_sum > 0.0f)) continue;
-    const double scale = w / static_cast<double>(a_sum);
-    for (int ch = 0; ch < 3; ++ch) acc[ch] += scale * static_cast<double>(rgb[ch]);
+    float out[3] = {rgb[0] / a_sum, rgb[1] / a_sum, rgb[2] / a_sum};
+    // Inside the surface (the whole 4×4 footprint counts, fully covered), Catmull-Rom instead of
+    // bilinear: a view image re-rendered through this texture with 2×2 supersampling otherwise
+    // passes through the [1/8, 3/4, 1/8] kernel per axis (log power −1.39 at Nyquist, −0.58 at a
+    // quarter cycle per pixel); Catmull-Rom's is −0.75 and −0.23.
+    catmull_rom(view, fr, ax, ay, x0, y0, z, gx, gy, out);
+    const double scale = w;
+    for (int ch = 0; ch < 3; ++ch) acc[ch] += scale * static_cast<double>(out[ch]);
     w_sum += w;
   }
   if (!(w_sum > 0.0)) return none;

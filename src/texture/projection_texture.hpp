@@ -28,6 +28,18 @@
 // are neither black nor washed out. A point whose own surface is hidden in view j at all four taps
 // (the depth map is nearer everywhere) gets nothing from view j.
 //
+// Inside the surface the blend is sharper: when all 16 pixels of the 4×4 footprint around
+// (px, py) lie inside the image, have alpha 1 and pass the depth rule above, c_j(p) is their
+// Catmull-Rom (cubic convolution, Keys 1981, a = −½) interpolation instead, clamped to [0, 1].
+// Both reproduce images linear in the pixel index exactly (and a uniform region exactly); the
+// cubic keeps more of the high frequencies. Why it matters: a view image re-rendered through
+// this texture at its own camera with 2×2 supersampling went through bilinear's
+// [1/8, 3/4, 1/8] kernel per axis (power ×0.25 at Nyquist, ×0.56 at ¼ cycle per pixel; the
+// cubic's: ×0.47 and ×0.79). Measured on spot (refine loop at 256 px, the original's renders in
+// place of the sampler output): RAPSD high-band gap of the final GLB's renders to the original's
+// 0.54 / 1.21 / 1.00 → 0.36 / 0.87 / 0.83 for the views at yaw 0 / 90 / 180; the 12-view round
+// trip of the tests 32.39 → 33.10 dB.
+//
 // Alpha. View images are taken to show opaque surfaces: their alpha is coverage (1 on the object,
 // 0 on the background, fractional at supersampled silhouettes), used for validity and
 // premultiplication only. The output alpha is 1 where some view contributes, else 0.
@@ -108,6 +120,8 @@ class ProjectionTexture final : public SurfaceColorSource {
   [[nodiscard]] Eigen::Vector4f shade(const Eigen::Vector3f& point,
                                       const Eigen::Vector3f& normal) const;
   [[nodiscard]] static Frame make_frame(const Camera& camera, double tolerance_pixels);
+  static void catmull_rom(const ProjectionView& view, const Frame& fr, float ax, float ay, int x0,
+                          int y0, float z, float gx, float gy, float rgb[3]);
 
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;

@@ -53,14 +53,6 @@ RefineConfig small_config() {
   return c;
 }
 
-Image render_rgb(const Mesh& unit_mesh, double yaw, double pitch) {
-  const Camera cam = fit_camera(unit_mesh, yaw, pitch, 256, 256);
-  RenderOptions ro;
-  ro.supersample = true;
-  const Image c = render_gbuffer(unit_mesh, cam, ro).color;
-  return convert_channels(c, 3);
-}
-
 // The paper's degradation, at 30% of the faces (the test's small export keeps 4,000).
 Mesh degraded_copy(const Mesh& original) {
   DegradeOptions dopt;
@@ -116,38 +108,78 @@ TEST(Refine, EndToEndOnSpotWritesEveryStage) {
   fs::remove_all(dir);
 }
 
-// The issue's quality criterion, not met yet (issue 6 stays open): the refined model's renders
-// should have a smaller RAPSD high-band gap to the original than the degraded input's. Measured
-// with this configuration: degraded 3.45, refined 5.0–6.5 — the built-in patch prior does not add
-// the missing high frequencies at these sizes, and the 4,000-face export with a 1024² bake loses
-// more. Run with --gtest_also_run_disabled_tests.
+// ---- The issue's sharpness criterion (issue 6), not met: see the numbers below.
+
+// The paper's degradation protocol (section 5.2; eval/degrade.hpp defaults): 20% of the faces,
+// textures blurred with σ = 8 texels.
+Mesh paper_degraded_copy(const Mesh& original) { return degrade(original, DegradeOptions{}); }
+
+// A render for the sharpness comparison: supersampled, composited over white (what the sampler
+// and a viewer see). Dropping alpha instead (convert_channels(…, 3)) shows partly covered
+// silhouette pixels in their full straight colour: aliased edges that every model shares, which
+// shrank the degraded input's gap from 4.7 to 3.4 and hid the texture's share of the high band.
+Image render_over_white(const Mesh& unit_mesh, const Camera& cam) {
+  RenderOptions ro;
+  ro.supersample = true;
+  const Image c = render_gbuffer(unit_mesh, cam, ro).color;
+  Image out(c.height(), c.width(), 3);
+  for (int y = 0; y < c.height(); ++y) {
+    for (int x = 0; x < c.width(); ++x) {
+      const float a = c.at(y, x, 3);
+      for (int k = 0; k < 3; ++k) out.at(y, x, k) = a * c.at(y, x, k) + (1.0f - a);
+    }
+  }
+  return out;
+}
+
+// The refined model's renders should have a smaller RAPSD high-band gap to the original's than
+// the degraded input's, summed over the refined views. They do not, because no stage adds the
+// missing detail. Per view (yaw 0 / 90 / 180, 256 px, over white, one camera), measured with a
+// copy of the loop that probes every stage:
+//   degraded input                                 1.09 / 1.32 / 1.63   sum 4.03
+//   render of the current model (sampler input)    1.09 / 1.37 / 1.77
+//   sampler output (cut out)                       1.11 / 2.02 / 2.31   — never below its input
+//   projection onto the fused mesh, that view      0.95 / 1.63 / 1.80
+//   final GLB (4,000 faces, 1024² bake)            1.18 / 2.36 / 1.86   sum 5.40
+// The built-in patch prior sharpens long blurred edges (a σ = 2 px disk: gap 8.4 → 4.2) but not
+// the blurred blobs that carry spot's texture detail (eyes, nostrils, patches: σ = 8 texels is
+// 2–3 px here, features smaller than its 7×7 patches can match against sharper self-exemplars).
+// The 3D path itself keeps sharp images nearly sharp: with the original's renders put in place of
+// the sampler output the same run ends at 0.31 / 0.78 / 0.83 (sum 1.92, below the degraded
+// input's 4.06). So this criterion needs a prior that knows sharp textures (a served backend).
+// Run with --gtest_also_run_disabled_tests.
 TEST(Refine, DISABLED_RefinedIsSharperThanTheDegradedInput) {
   const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
-  const Mesh degraded = degraded_copy(original);
+  const Mesh degraded = paper_degraded_copy(original);
   const fs::path dir = temp_dir("sharp");
   const RefineResult r = refine_mesh(degraded, small_config(), dir);
-  const Mesh& out = r.mesh;
   std::ifstream vj(dir / "views.json");
   const auto views = nlohmann::json::parse(vj);
-  // Sharper: the RAPSD high-band gap of the refined renders to the original's is smaller than
-  // the degraded input's, over the three refined main views.
+  // All three in the normalized frame of the input, rendered with the planner's camera (fitted to
+  // the normalized input), so that every comparison is at the same pose and framing.
   Mesh hq = original;
   Mesh lq = degraded;
-  Mesh rf = out;
+  Mesh rf = r.mesh;
   const Similarity s = normalization_of(degraded);
   apply_similarity(hq, s);
   apply_similarity(lq, s);
   apply_similarity(rf, s);
   double gap_lq = 0.0;
   double gap_rf = 0.0;
+  int compared = 0;
   for (const auto& v : views) {
     if (v["type"] == "skip") continue;
-    const double yaw = v["yaw"];
-    const double pitch = v["pitch"];
-    const Image ref = render_rgb(hq, yaw, pitch);
-    gap_lq += rapsd_high_band_gap(render_rgb(lq, yaw, pitch), ref);
-    gap_rf += rapsd_high_band_gap(render_rgb(rf, yaw, pitch), ref);
+    const Camera cam = fit_camera(lq, v["yaw"].get<double>(), v["pitch"].get<double>(), 256, 256);
+    const Image ref = render_over_white(hq, cam);
+    const double g_lq = rapsd_high_band_gap(render_over_white(lq, cam), ref);
+    const double g_rf = rapsd_high_band_gap(render_over_white(rf, cam), ref);
+    std::printf("view yaw %.0f pitch %.0f: gap degraded %.3f, refined %.3f\n",
+                v["yaw"].get<double>(), v["pitch"].get<double>(), g_lq, g_rf);
+    gap_lq += g_lq;
+    gap_rf += g_rf;
+    ++compared;
   }
+  ASSERT_EQ(compared, 3);
   RecordProperty("gap_lq", std::to_string(gap_lq));
   RecordProperty("gap_refined", std::to_string(gap_rf));
   std::printf("RAPSD high-band gap to the original: degraded %.3f, refined %.3f\n", gap_lq, gap_rf);

@@ -1,11 +1,13 @@
 // `elevate3d enhance`: HFS-SDEdit (or SDEdit / NC-SDEdit) refinement of one 2D image with a model
-// backend — for now the built-in weight-free patch-prior model (models/registry.hpp).
+// backend: the built-in weight-free patch-prior model (models/registry.hpp), or models served over
+// the Open Inference Protocol with --backend remote --endpoint URL (models/remote/).
 
 #include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -41,6 +43,11 @@ struct EnhanceArgs {
   std::optional<int> steps;
   std::string save_steps;
   int downsample = 1;
+  std::string backend = "builtin";
+  std::string endpoint;
+  double timeout = 600.0;
+  int retries = 2;
+  std::string token_env;
 };
 
 bool is_image_file(const fs::path& p) {
@@ -105,7 +112,20 @@ void run_enhance(const EnhanceArgs& args) {
   if (!args.exemplars.empty()) config.exemplars = read_exemplar_folder(args.exemplars);
   if (!args.no_self_exemplars) config.self_exemplar_source = image;
   config.working_downsample = args.downsample;
-  const Backend backend = make_backend("builtin", config);
+  config.remote.client.endpoint = args.endpoint;
+  config.remote.client.call_timeout_s = args.timeout;
+  config.remote.client.retries = args.retries;
+  if (!args.token_env.empty()) {
+    const char* t = std::getenv(args.token_env.c_str());
+    if (t == nullptr || *t == '\0') {
+      throw InputError("--token-env " + args.token_env + " names an unset environment variable");
+    }
+    config.remote.client.bearer_token = t;
+  }
+  if (args.backend != "remote" && !args.endpoint.empty()) {
+    throw InputError("--endpoint is for --backend remote (got --backend " + args.backend + ")");
+  }
+  const Backend backend = make_backend(args.backend, config);
 
   SamplerOptions options = backend.defaults;
   options.method = method;
@@ -126,9 +146,10 @@ void run_enhance(const EnhanceArgs& args) {
 
   if (!args.save_steps.empty()) fs::create_directories(args.save_steps);
   const int start = start_index(options.steps, options.strength);
-  spdlog::info("enhance {}: {}x{}, {} with the builtin patch prior, steps {} to {} of {}",
-               args.input, image.width(), image.height(), method_name(options.method), start + 1,
-               options.steps, options.steps);
+  spdlog::info("enhance {}: {}x{}, {} with the {} backend{}, steps {} to {} of {}", args.input,
+               image.width(), image.height(), method_name(options.method), args.backend,
+               args.endpoint.empty() ? "" : " at " + args.endpoint, start + 1, options.steps,
+               options.steps);
   const LatentCodec& codec = *backend.codec;
   const std::string save_dir = args.save_steps;
   const SampleResult result =
@@ -175,6 +196,19 @@ Command add_enhance(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--save-steps", args->save_steps,
                  "Folder to write the model's x0 estimate of every step into");
+  app.add_option("--backend", args->backend,
+                 "Model backend: builtin (in process) or remote (Open Inference Protocol server)")
+      ->capture_default_str();
+  app.add_option("--endpoint", args->endpoint,
+                 "Remote backend server, e.g. http://127.0.0.1:8000 (elevate3d serve, the GPU "
+                 "worker, Triton)");
+  app.add_option("--timeout", args->timeout, "Remote backend: seconds per model call")
+      ->capture_default_str();
+  app.add_option("--retries", args->retries,
+                 "Remote backend: retries of a call that failed in transport or got 502/503/504")
+      ->capture_default_str();
+  app.add_option("--token-env", args->token_env,
+                 "Remote backend: environment variable holding a bearer token");
   return [args] { run_enhance(*args); };
 }
 

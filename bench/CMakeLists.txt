@@ -35,3 +35,9 @@ target_compile_definitions(bench_atlas PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURC
 add_executable(bench_refine refine.cpp)
 target_link_libraries(bench_refine PRIVATE elevate3d_options elevate3d_pipeline elevate3d_io)
 target_compile_definitions(bench_refine PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
+# Open Inference Protocol round trips over loopback (issue 8): a flux_velocity-sized call in JSON
+# and binary, and the protocol's share of a built-in sampler run.
+add_executable(bench_remote remote.cpp)
+target_link_libraries(bench_remote PRIVATE
+  elevate3d_options elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)

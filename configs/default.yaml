@@ -2,7 +2,8 @@
 # sources. Override on the command line with --set section.key=value.
 
 run:
-  backend: builtin  # builtin: model backend (DESIGN.md section 8); builtin needs no weights
+  backend: builtin  # builtin|remote: model backend (DESIGN.md section 8): builtin needs no weights; remote calls an Open Inference Protocol server at run.endpoint
+  endpoint: ""  # string: remote backend: server URL, e.g. http://127.0.0.1:8000 (elevate3d serve, deploy/flux-worker, Triton)
   seed: 0  # int: seed of every random draw (DESIGN.md section 2, randomness)
   prompt: ""  # string: object description appended to the fixed prompt (DESIGN.md 5)
   resolution: 512  # int: pixels per view; the paper uses 1024, builtin defaults to 512
@@ -12,6 +13,19 @@ run:
   geometry_only: false  # bool: ablation: the refined image is replaced by the render
   depth_prior: true  # bool: false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)
   max_views: 0  # int: stop after this many refined views; 0: when the planner stops
+
+remote:
+  vae_encode: "flux_vae_encode"  # string: served model: image → latent (contract.hpp)
+  vae_decode: "flux_vae_decode"  # string: served model: latent → image
+  text_encode: "flux_text_encode"  # string: served model: prompt → T5 and CLIP embeddings
+  velocity: "flux_velocity"  # string: served model: rectified-flow velocity (FLUX.1-Depth-dev)
+  normals: "normals"  # string: served model: view-space normals (Marigold-E2E); empty: none
+  connect_timeout: 10  # float: seconds to wait for a connection
+  timeout: 600  # float: seconds to wait for one model call's answer
+  retries: 2  # int: retries of a call that failed in transport or got 502/503/504
+  token_env: ""  # string: environment variable holding a bearer token (empty: none)
+  binary: true  # bool: binary tensor extension (false: plain JSON, slower)
+  guidance: 10  # float: FLUX guidance sent to a velocity that takes it (authors: 10)
 
 views:
   candidates: 100  # int: candidate pool drawn uniformly on the sphere (authors: 100)
@@ -43,7 +57,7 @@ normals:
 geometry:
   l0_lambda: 0.25  # float: L0 smoothing λ of the base normals (supplementary A.3: 0.25)
   l0_kappa: 2  # float: L0 smoothing β growth κ (Xu et al.: 2)
-  l0_beta_max: 1e+05  # float: L0 smoothing last β (1e5)
+  l0_beta_max: 100000  # float: L0 smoothing last β (1e5)
   blend: udn  # udn|rnm|whiteout: detail-normal blending (paper: UDN)
   bini_k: 1  # float: BiNI sigmoid sharpness k (authors: 1; BiNI: 2)
   lambda1: 0.008  # float: depth-prior weight λ1 on the foreground (eq. 1; authors: 0.008)

@@ -54,6 +54,29 @@ Backend make_builtin(const BackendConfig& config) {
   return b;
 }
 
+Backend make_remote(const BackendConfig& config) {
+  if (config.working_downsample < 1) throw InputError("working downsample must be ≥ 1");
+  RemoteExemplars ex;
+  for (const Image& e : config.exemplars) {
+    if (!e.empty()) ex.exemplars.push_back(e);
+  }
+  ex.self_exemplar_source = config.self_exemplar_source;
+  RemoteParts parts = make_remote_parts(config.remote, ex);
+  const bool builtin = parts.velocity_platform == kBuiltinPlatform;
+  if (builtin && parts.codec->downsampling_factor() != config.working_downsample) {
+    throw InputError("the built-in server at " + config.remote.client.endpoint +
+                     " works at downsample " + std::to_string(parts.codec->downsampling_factor()) +
+                     ", this run asks for " + std::to_string(config.working_downsample) +
+                     "; start `elevate3d serve` with the same --downsample");
+  }
+  Backend b;
+  b.codec = std::move(parts.codec);
+  b.velocity = std::move(parts.velocity);
+  b.normals = std::move(parts.normals);
+  b.defaults = builtin ? builtin_sampler_defaults() : SamplerOptions{};
+  return b;
+}
+
 }  // namespace
 
 PatchPriorOptions builtin_patch_defaults() {
@@ -72,10 +95,11 @@ SamplerOptions builtin_sampler_defaults() {
   return o;
 }
 
-std::vector<std::string> backend_names() { return {"builtin"}; }
+std::vector<std::string> backend_names() { return {"builtin", "remote"}; }
 
 Backend make_backend(const std::string& name, const BackendConfig& config) {
   if (name == "builtin") return make_builtin(config);
+  if (name == "remote") return make_remote(config);
   std::string valid;
   for (const std::string& n : backend_names()) valid += (valid.empty() ? "" : ", ") + n;
   throw InputError("unknown model backend '" + name + "'; valid names: " + valid);

@@ -13,6 +13,16 @@
 //   defaults  builtin_sampler_defaults() below.
 // The exemplars are the user's images plus, by default, self-exemplars of the image being
 // refined (its ½, ¼, ⅛ downscales, whose patches are sharper versions of its own structures).
+//
+// "remote" — models served over the Open Inference Protocol (models/remote/remote_backend.hpp)
+//   at config.remote.client.endpoint: FLUX.1-Depth-dev and Marigold-E2E on a GPU worker, or the
+//   built-in models served by `elevate3d serve`. The exemplars and the self-exemplar source are
+//   sent to a served velocity that declares them (the built-in one, which builds its prior with
+//   the server's own patch options and self-exemplar factors: `patch` and
+//   `self_exemplar_factors` below do not travel). Sampler defaults: builtin_sampler_defaults()
+//   when the server says it serves the built-in models (platform "elevate3d_builtin"), else the
+//   paper's SamplerOptions{}. With the built-in server, working_downsample must equal the
+//   server's --downsample (checked).
 
 #include <memory>
 #include <optional>
@@ -24,6 +34,7 @@
 #include "models/latent_codec.hpp"
 #include "models/normal_predictor.hpp"
 #include "models/patch_prior.hpp"
+#include "models/remote/remote_backend.hpp"
 #include "models/velocity_model.hpp"
 
 namespace e3d {
@@ -53,6 +64,8 @@ struct BackendConfig {
   PatchPriorOptions patch = builtin_patch_defaults();
   // The pixel codec's working resolution = image size / working_downsample.
   int working_downsample = 1;
+  // The "remote" backend: endpoint, model names, timeouts, retries, token, guidance.
+  RemoteOptions remote;
 };
 
 struct Backend {
@@ -62,12 +75,13 @@ struct Backend {
   SamplerOptions defaults;
 };
 
-// The registered names ("builtin").
+// The registered names ("builtin", "remote").
 [[nodiscard]] std::vector<std::string> backend_names();
 
 // Creates the backend `name`. Throws InputError for an unknown name (listing the valid ones),
 // for a builtin config without any exemplar image or self-exemplar source, when no exemplar is
-// at least one patch large at the working resolution, or for bad options.
+// at least one patch large at the working resolution, or for bad options; for "remote", what
+// make_remote_parts throws (BackendError when the server is down or breaks the contract).
 [[nodiscard]] Backend make_backend(const std::string& name, const BackendConfig& config);
 
 }  // namespace e3d

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -55,16 +56,21 @@ bool parse_bool(const std::string& key, const std::string& text) {
 }
 
 std::string format_float(double v) {
-  std::ostringstream s;
-  s.precision(std::numeric_limits<double>::max_digits10);
-  s << v;
-  // Shortest text that reads back to the same double.
+  // Shortest text that reads back to the same double, preferring plain notation ("10", "600",
+  // "100000") over an exponent of the same digits ("1e+01"), which reads badly in a config file.
+  std::string shortest;
   for (int p = 1; p <= 17; ++p) {
     std::ostringstream t;
     t.precision(p);
     t << v;
-    if (std::stod(t.str()) == v) return t.str();
+    if (std::stod(t.str()) != v) continue;
+    if (t.str().find('e') == std::string::npos) return t.str();
+    if (shortest.empty()) shortest = t.str();
   }
+  if (!shortest.empty()) return shortest;
+  std::ostringstream s;
+  s.precision(std::numeric_limits<double>::max_digits10);
+  s << v;
   return s.str();
 }
 
@@ -161,12 +167,18 @@ constexpr std::int64_t kIntMax = std::numeric_limits<int>::max();
 std::vector<Entry> make_entries() {
   std::vector<Entry> t;
   // ---- run
-  t.push_back(choice_entry("run.backend", [](Config& c) -> auto& { return c.run.backend; },
-                           {"builtin"},
-                           "model backend (DESIGN.md section 8); builtin needs no weights"));
-  t.push_back(int_entry("run.seed", [](Config& c) -> auto& { return c.run.seed; }, 0,
-                        std::numeric_limits<std::int64_t>::max(),
-                        "seed of every random draw (DESIGN.md section 2, randomness)"));
+  t.push_back(choice_entry(
+      "run.backend", [](Config& c) -> auto& { return c.run.backend; }, {"builtin", "remote"},
+      "model backend (DESIGN.md section 8): builtin needs no weights; remote "
+      "calls an Open Inference Protocol server at run.endpoint"));
+  t.push_back(string_entry(
+      "run.endpoint", [](Config& c) -> auto& { return c.run.endpoint; },
+      "remote backend: server URL, e.g. http://127.0.0.1:8000 (elevate3d "
+      "serve, deploy/flux-worker, Triton)"));
+  t.push_back(int_entry(
+      "run.seed", [](Config& c) -> auto& { return c.run.seed; }, 0,
+      std::numeric_limits<std::int64_t>::max(),
+      "seed of every random draw (DESIGN.md section 2, randomness)"));
   t.push_back(string_entry("run.prompt", [](Config& c) -> auto& { return c.run.prompt; },
                            "object description appended to the fixed prompt (DESIGN.md 5)"));
   t.push_back(int_entry("run.resolution", [](Config& c) -> auto& { return c.run.resolution; }, 32,
@@ -185,6 +197,40 @@ std::vector<Entry> make_entries() {
                          "false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)"));
   t.push_back(int_entry("run.max_views", [](Config& c) -> auto& { return c.run.max_views; }, 0,
                         kIntMax, "stop after this many refined views; 0: when the planner stops"));
+  // ---- remote (issue 8; models/remote/contract.hpp): model names, timeouts, retries, token
+  t.push_back(string_entry(
+      "remote.vae_encode", [](Config& c) -> auto& { return c.remote.vae_encode; },
+      "served model: image → latent (contract.hpp)"));
+  t.push_back(string_entry(
+      "remote.vae_decode", [](Config& c) -> auto& { return c.remote.vae_decode; },
+      "served model: latent → image"));
+  t.push_back(string_entry(
+      "remote.text_encode", [](Config& c) -> auto& { return c.remote.text_encode; },
+      "served model: prompt → T5 and CLIP embeddings"));
+  t.push_back(string_entry(
+      "remote.velocity", [](Config& c) -> auto& { return c.remote.velocity; },
+      "served model: rectified-flow velocity (FLUX.1-Depth-dev)"));
+  t.push_back(string_entry(
+      "remote.normals", [](Config& c) -> auto& { return c.remote.normals; },
+      "served model: view-space normals (Marigold-E2E); empty: none"));
+  t.push_back(float_entry(
+      "remote.connect_timeout", [](Config& c) -> auto& { return c.remote.connect_timeout; }, 1e-3,
+      3600.0, "seconds to wait for a connection"));
+  t.push_back(float_entry(
+      "remote.timeout", [](Config& c) -> auto& { return c.remote.timeout; }, 1e-3, 86400.0,
+      "seconds to wait for one model call's answer"));
+  t.push_back(int_entry(
+      "remote.retries", [](Config& c) -> auto& { return c.remote.retries; }, 0, 100,
+      "retries of a call that failed in transport or got 502/503/504"));
+  t.push_back(string_entry(
+      "remote.token_env", [](Config& c) -> auto& { return c.remote.token_env; },
+      "environment variable holding a bearer token (empty: none)"));
+  t.push_back(bool_entry(
+      "remote.binary", [](Config& c) -> auto& { return c.remote.binary; },
+      "binary tensor extension (false: plain JSON, slower)"));
+  t.push_back(float_entry(
+      "remote.guidance", [](Config& c) -> auto& { return c.remote.guidance; }, 0.0, 100.0,
+      "FLUX guidance sent to a velocity that takes it (authors: 10)"));
   // ---- views (DESIGN.md section 4; supplementary A.3)
   t.push_back(int_entry("views.candidates", [](Config& c) -> auto& { return c.views.candidates; },
                         0, 100000, "candidate pool drawn uniformly on the sphere (authors: 100)"));
@@ -479,7 +525,31 @@ std::string config_to_yaml(const RefineConfig& config) {
 
 std::string default_config_yaml() { return config_to_yaml(RefineConfig{}); }
 
+RemoteOptions remote_options(const RefineConfig& c) {
+  RemoteOptions o;
+  o.client.endpoint = c.run.endpoint;
+  o.client.connect_timeout_s = c.remote.connect_timeout;
+  o.client.call_timeout_s = c.remote.timeout;
+  o.client.retries = c.remote.retries;
+  o.client.binary = c.remote.binary;
+  if (!c.remote.token_env.empty()) {
+    const char* token = std::getenv(c.remote.token_env.c_str());
+    if (token == nullptr || *token == '\0') {
+      throw InputError("config: remote.token_env names the environment variable " +
+                       c.remote.token_env + ", which is not set; export it or clear the key");
+    }
+    o.client.bearer_token = token;
+  }
+  o.names = {c.remote.vae_encode, c.remote.vae_decode, c.remote.text_encode, c.remote.velocity,
+             c.remote.normals};
+  o.guidance = c.remote.guidance;
+  return o;
+}
+
 void validate_config(const RefineConfig& c) {
+  if (c.run.backend == "remote" && c.run.endpoint.empty()) {
+    throw InputError("config: run.backend = remote needs run.endpoint (http://HOST:PORT)");
+  }
   if (c.run.texture_only && c.run.geometry_only) {
     throw InputError("config: run.texture_only and run.geometry_only exclude each other");
   }

@@ -15,14 +15,18 @@
 #include <string>
 #include <vector>
 
+#include "models/remote/remote_backend.hpp"
+
 namespace e3d {
 
 struct RefineConfig {
   struct Run {
-    std::string backend = "builtin";
+    std::string backend = "builtin";  // builtin | remote
+    // The remote backend's Open Inference Protocol server ("http://HOST:PORT"); required for it.
+    std::string endpoint;
     std::uint64_t seed = 0;
     std::string prompt;
-    int resolution = 512;      // pixels per view (the grid is resolution × 2·resolution)
+    int resolution = 512;        // pixels per view (the grid is resolution × 2·resolution)
     std::string device = "cpu";  // reserved for served backends
     std::string method = "hfs";  // hfs | sdedit | nc-sdedit
     bool texture_only = false;
@@ -30,6 +34,21 @@ struct RefineConfig {
     bool depth_prior = true;  // false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)
     int max_views = 0;        // 0: until the planner stops
   } run;
+  struct Remote {  // the remote backend (models/remote/remote_backend.hpp, issue 8)
+    std::string vae_encode = "flux_vae_encode";
+    std::string vae_decode = "flux_vae_decode";
+    std::string text_encode = "flux_text_encode";
+    std::string velocity = "flux_velocity";
+    std::string normals = "normals";
+    double connect_timeout = 10.0;  // seconds
+    double timeout = 600.0;         // seconds per model call
+    int retries = 2;
+    // Name of the environment variable that holds a bearer token (the token itself never goes
+    // into the config, which is written into the run directory).
+    std::string token_env;
+    bool binary = true;      // binary tensor extension (false: JSON)
+    double guidance = 10.0;  // FLUX guidance (authors: 10)
+  } remote;
   struct Views {
     int candidates = 100;
     double stop_score = 0.02;
@@ -97,9 +116,9 @@ struct RefineConfig {
 
 // One documented key.
 struct ConfigKey {
-  std::string key;     // "section.name"
-  std::string type;    // "int", "float", "bool", "string", or "a|b|c" for a choice
-  std::string doc;     // one line: meaning and source
+  std::string key;   // "section.name"
+  std::string type;  // "int", "float", "bool", "string", or "a|b|c" for a choice
+  std::string doc;   // one line: meaning and source
 };
 
 // Every key, in the order of configs/default.yaml.
@@ -124,6 +143,12 @@ void load_config(RefineConfig& config, const std::filesystem::path& path);
 // The YAML text of `config`, one commented key per line, sections in config_keys() order.
 [[nodiscard]] std::string config_to_yaml(const RefineConfig& config);
 [[nodiscard]] std::string default_config_yaml();
+
+// The remote backend's options (models/remote/remote_backend.hpp) from run.endpoint and the
+// remote.* keys — the one place they are built (refine puts them into BackendConfig::remote).
+// The bearer token is read from the environment variable remote.token_env names. Throws
+// InputError when that variable is named but unset.
+[[nodiscard]] RemoteOptions remote_options(const RefineConfig& config);
 
 // Cross-key checks (texture_only with geometry_only; tau and thresholds ordered; ...). Throws
 // InputError naming the keys.

@@ -10,3 +10,11 @@ e3d_add_test(test_registry
 e3d_add_test(test_luminance_relief
   SOURCES luminance_relief_test.cpp
   LIBS elevate3d_models elevate3d_render elevate3d_geometry)
+# The Open Inference Protocol layer, the tensor contract, the server of `elevate3d serve` and the
+# remote backend's client over loopback (issue 8).
+e3d_add_test(test_remote_protocol
+  SOURCES remote_protocol_test.cpp
+  LIBS elevate3d_remote)
+e3d_add_test(test_remote_server
+  SOURCES remote_server_test.cpp
+  LIBS elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)

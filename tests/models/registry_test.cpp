@@ -32,7 +32,7 @@ TEST(Registry, UnknownNameListsValidNames) {
     EXPECT_NE(std::string(e.what()).find("builtin"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("flux-dev"), std::string::npos) << e.what();
   }
-  EXPECT_EQ(backend_names(), std::vector<std::string>{"builtin"});
+  EXPECT_EQ(backend_names(), (std::vector<std::string>{"builtin", "remote"}));
 }
 
 TEST(Registry, BuiltinNeedsExemplars) {

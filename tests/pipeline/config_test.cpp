@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -120,6 +121,49 @@ TEST(Config, BadInputNamesTheKey) {
       message_contains([] { (void)parse_config_yaml("run:\n  resolution: 500\n"); }, "multiple"));
   RefineConfig d;
   EXPECT_THROW(load_config(d, "/nonexistent/config.yaml"), IoError);
+}
+
+}  // namespace
+}  // namespace e3d
+
+namespace e3d {
+namespace {
+
+// The remote backend's keys (issue 8): defaults are the contract's model names, values parse and
+// round-trip, and a remote run without an endpoint is refused with the key named.
+TEST(Config, RemoteBackendKeys) {
+  RefineConfig c;
+  EXPECT_EQ(config_value(c, "remote.velocity"), "flux_velocity");
+  EXPECT_EQ(config_value(c, "remote.guidance"), "10");
+  EXPECT_EQ(config_value(c, "run.endpoint"), "");
+  set_config_value(c, "run.backend", "remote");
+  EXPECT_TRUE(message_contains([&] { validate_config(c); }, "run.endpoint"));
+  apply_override(c, "run.endpoint=http://127.0.0.1:8000");
+  apply_override(c, "remote.timeout=30");
+  apply_override(c, "remote.retries=0");
+  apply_override(c, "remote.binary=false");
+  apply_override(c, "remote.token_env=E3D_TOKEN");
+  EXPECT_NO_THROW(validate_config(c));
+  const RefineConfig back = parse_config_yaml(config_to_yaml(c));
+  EXPECT_EQ(back.run.backend, "remote");
+  EXPECT_EQ(back.run.endpoint, "http://127.0.0.1:8000");
+  EXPECT_EQ(back.remote.timeout, 30.0);
+  EXPECT_EQ(back.remote.retries, 0);
+  EXPECT_FALSE(back.remote.binary);
+  EXPECT_EQ(back.remote.token_env, "E3D_TOKEN");
+  ::setenv("E3D_TOKEN", "abc", 1);
+  const RemoteOptions ro = remote_options(back);
+  EXPECT_EQ(ro.client.endpoint, "http://127.0.0.1:8000");
+  EXPECT_EQ(ro.client.call_timeout_s, 30.0);
+  EXPECT_FALSE(ro.client.binary);
+  EXPECT_EQ(ro.names.velocity, "flux_velocity");
+  EXPECT_EQ(ro.client.bearer_token, "abc");
+  ::unsetenv("E3D_TOKEN");
+  EXPECT_TRUE(message_contains([&] { (void)remote_options(back); }, "E3D_TOKEN"));
+  EXPECT_TRUE(
+      message_contains([&] { set_config_value(c, "remote.timeout", "0"); }, "remote.timeout"));
+  EXPECT_TRUE(
+      message_contains([&] { set_config_value(c, "run.backend", "flux"); }, "builtin|remote"));
 }
 
 }  // namespace

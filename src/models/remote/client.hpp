@@ -1,0 +1,67 @@
+#pragma once
+// An Open Inference Protocol client over HTTP (cpp-httplib): readiness, model metadata and
+// inference, with connect and per-call timeouts, retries with exponential backoff, and an
+// optional bearer token. Every error names the endpoint, the model and the server's message.
+//
+// Retries. Every call this project makes is safe to repeat: GET requests, and inference on the
+// contract's models, which are pure functions of their inputs (no server-side state a repeat
+// could corrupt; the built-in server's prior cache only saves work). A call is retried on a
+// transport failure (refused, reset, timed out) and on 502/503/504 (a proxy or a server not yet
+// ready); never on another 4xx or on 500, whose answer a repeat would not change.
+//
+// Thread safety: one OipClient may be used from several threads at once; each call makes its own
+// cpp-httplib client (a new connection per call: ~0.1 ms on loopback, small against the tensors).
+
+#include <optional>
+#include <string>
+
+#include "models/remote/protocol.hpp"
+
+namespace e3d {
+
+struct RemoteClientOptions {
+  // "http://host:port" (a trailing slash and a path prefix are allowed: "http://h:8000/oip").
+  std::string endpoint;
+  double connect_timeout_s = 10.0;
+  // Per call: reading the answer of one inference may take this long (a FLUX step on a GPU takes
+  // about a second; on a busy server much longer).
+  double call_timeout_s = 600.0;
+  int retries = 2;           // extra attempts after the first
+  double backoff_s = 0.5;    // wait before the first retry; doubled each time
+  std::string bearer_token;  // "Authorization: Bearer <token>" when not empty
+  bool binary = true;        // binary tensor extension for inputs and outputs (else JSON)
+};
+
+class OipClient {
+ public:
+  // Throws InputError for an endpoint that is not http[s]://host[:port][/prefix].
+  explicit OipClient(RemoteClientOptions options);
+
+  // GET /v2/health/ready: true on 200. Never throws for a down server (returns false).
+  [[nodiscard]] bool ready() const;
+  // GET /v2/models/{name}. Throws BackendError (unknown model: the server's 404 message).
+  [[nodiscard]] oip::ModelMetadata metadata(const std::string& model) const;
+  // POST /v2/models/{name}/infer. Throws BackendError.
+  // The request is taken by value (move it in): the binary flags are set on it without copying
+  // its tensors.
+  [[nodiscard]] oip::InferResponse infer(const std::string& model, oip::InferRequest request) const;
+
+  [[nodiscard]] const RemoteClientOptions& options() const { return options_; }
+  // "endpoint http://127.0.0.1:8000, model 'flux_velocity'" — the prefix of every message.
+  [[nodiscard]] std::string where(const std::string& model) const;
+
+ private:
+  struct Reply {
+    int status = 0;
+    std::string body;
+    std::optional<std::size_t> json_size;
+  };
+  Reply send(const std::string& method, const std::string& path, const std::string& model,
+             const oip::WireMessage* body) const;
+
+  RemoteClientOptions options_;
+  std::string scheme_host_port_;
+  std::string prefix_;
+};
+
+}  // namespace e3d

@@ -1,0 +1,90 @@
+#pragma once
+// `elevate3d serve`: the Open Inference Protocol (KServe v2 REST) server of the built-in models
+// (issue 8), under the tensor contract of contract.hpp, so that the remote backend can be tested
+// against it and the CPU models can run on another machine.
+//
+//   flux_vae_encode / flux_vae_decode   PixelCodec at the working downsample (C = 3)
+//   flux_velocity                       PatchPriorVelocity built as make_backend("builtin") builds
+//                                       it, from the request's optional `exemplar` [B,3,He,We]
+//                                       and `self_exemplar` [1,3,Hs,Ws] images (at least one is
+//                                       required); inputs hidden_states [1,N,12], timestep [1],
+//                                       img_ids [N,3] (gives the latent size)
+//   normals                             LuminanceReliefPredictor
+// There is no text model: the built-in velocity ignores the prompt, and its metadata does not
+// declare text inputs, so the client never asks for one.
+//
+// Routes: GET /v2 (server metadata), /v2/health/live, /v2/health/ready, /v2/models/{m}[/versions/
+// {v}] (metadata), /v2/models/{m}[/versions/{v}]/ready; POST /v2/models/{m}[/versions/{v}]/infer.
+// Every input is validated (name declared, datatype, shape against the metadata, finite values,
+// model-specific sizes); anything malformed gets 400 and {"error": ...}; an unknown model or
+// route 404; a body above max_request_bytes 413; a model failure 500. A request never takes the
+// server down.
+//
+// Concurrency: requests are served by a thread pool. The models are immutable once built
+// (PatchPriorVelocity's index is built in its constructor and only read by velocity()), so
+// concurrent calls share them without locks; the prior cache (keyed by a hash of the exemplar
+// bytes and shapes, least recently used of `prior_cache` entries kept) is guarded by a mutex.
+
+#include <atomic>
+#include <cstddef>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "models/patch_prior.hpp"
+#include "models/registry.hpp"
+
+namespace e3d {
+
+struct ServeOptions {
+  std::string host = "127.0.0.1";  // loopback by default: put a proxy in front to expose it
+  int port = 8000;                 // 0: a free port (bind() returns it)
+  std::size_t max_request_bytes = std::size_t{512} << 20;
+  int threads = 4;  // concurrent requests (each uses OpenMP inside)
+  // The built-in models (registry.hpp's BackendConfig, same defaults).
+  int working_downsample = 1;
+  std::vector<int> self_exemplar_factors = {2, 4, 8};
+  PatchPriorOptions patch = builtin_patch_defaults();
+  int prior_cache = 4;
+  std::string bearer_token;  // when set, every request must carry "Authorization: Bearer <it>"
+};
+
+// An answer without HTTP: what the server sends for a request.
+struct ServeReply {
+  int status = 200;
+  std::string body;
+  std::optional<std::size_t> json_size;  // Inference-Header-Content-Length
+};
+
+class ModelServer {
+ public:
+  // Throws InputError for bad options.
+  explicit ModelServer(ServeOptions options);
+  ~ModelServer();
+  ModelServer(const ModelServer&) = delete;
+  ModelServer& operator=(const ModelServer&) = delete;
+
+  // The protocol without the network: the reply to one request (authorization: the value of its
+  // Authorization header, checked when options.bearer_token is set). Never throws.
+  [[nodiscard]] ServeReply handle(std::string_view method, std::string_view path,
+                                  std::string_view body, std::optional<std::size_t> json_size,
+                                  std::string_view authorization = {}) const;
+
+  // Binds host:port; returns the bound port. Throws IoError when the address cannot be bound.
+  int bind();
+  // Serves until stop(); bind() first.
+  void run();
+  // Thread-safe (for a signal-watching thread); run() returns soon after.
+  void stop();
+
+  [[nodiscard]] const ServeOptions& options() const { return options_; }
+
+ private:
+  struct Impl;
+  ServeOptions options_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace e3d

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <limits>
 #include <random>
@@ -227,6 +229,175 @@ TEST(PatchPrior, StrideCoversEveryPixel) {
   const PatchPriorVelocity prior(exemplars, o);
   const Latent est = prior.x0_estimate(noised(x0, gaussian(23, 19, 3, 14u), 0.02), 0.02);
   EXPECT_LT(rmse(est, x0), 1e-3);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Average aggregation at stride > 1: trapezoid weights (patch_prior.hpp), no grid in the output.
+// ---------------------------------------------------------------------------------------------
+
+// The trapezoid weight of patch offset k ∈ [0, p) at stride s, from the header's definition (the
+// box of width p − s + 1 convolved with the box of width s): min(k + 1, s, p − s + 1, p − k).
+// 1 everywhere at s = 1 and for s > p (the plain mean).
+double trapezoid(int k, int p, int s) {
+  if (s <= 1 || s > p) return 1.0;
+  return static_cast<double>(std::min({k + 1, s, p - s + 1, p - k}));
+}
+
+// Patch positions along an axis of n pixels: 0, s, 2s, … and the last, n − p.
+std::vector<int> stride_grid(int n, int p, int s) {
+  std::vector<int> q;
+  for (int v = 0; v + p <= n; v += s) q.push_back(v);
+  if (q.back() != n - p) q.push_back(n - p);
+  return q;
+}
+
+// x̂0 of an h×w input whose every grid position has the same posterior mean patch m (p×p×C):
+// each pixel is the weighted mean of m at its offsets in the covering patches, computed directly.
+Latent mosaic_of(const Latent& m, int h, int w, int s, bool trapezoid_weights) {
+  const int p = m.height();
+  const int c = m.channels();
+  const std::vector<int> ys = stride_grid(h, p, s);
+  const std::vector<int> xs = stride_grid(w, p, s);
+  Latent out(h, w, c);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      std::vector<double> sum(static_cast<std::size_t>(c), 0.0);
+      double total = 0.0;
+      for (const int qy : ys) {
+        for (const int qx : xs) {
+          const int dy = y - qy;
+          const int dx = x - qx;
+          if (dy < 0 || dy >= p || dx < 0 || dx >= p) continue;
+          const double wgt = trapezoid_weights ? trapezoid(dy, p, s) * trapezoid(dx, p, s) : 1.0;
+          for (int k = 0; k < c; ++k) sum[static_cast<std::size_t>(k)] += wgt * m.at(dy, dx, k);
+          total += wgt;
+        }
+      }
+      for (int k = 0; k < c; ++k) {
+        out.at(y, x, k) = static_cast<float>(sum[static_cast<std::size_t>(k)] / total);
+      }
+    }
+  }
+  return out;
+}
+
+double max_abs_diff(const Latent& a, const Latent& b) {
+  double d = 0.0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    d = std::max(d, std::abs(static_cast<double>(a.data()[i]) - b.data()[i]));
+  }
+  return d;
+}
+
+// On a flat input every patch position sees the same x_t patch, so every position's posterior
+// mean is one patch M — which the global case (input exactly p×p, one position) returns as x̂0
+// itself. The average aggregation at any stride is then the weighted mean of M over the covering
+// offsets, computed here independently (borders and the extra last grid position included).
+TEST(PatchPrior, StrideAverageIsTheTrapezoidMeanOfThePosteriorPatch) {
+  const std::vector<Latent> exemplars = {random_texture(12, 12, 3, 21u)};
+  PatchPriorOptions o;
+  o.flips = false;  // an asymmetric mean patch: the phases differ most
+  o.search = PatchSearch::exact;
+  const int p = o.patch_size;
+  const double sigma = 0.6;
+  const PatchPriorVelocity global(exemplars, o);
+  const Latent m = global.x0_estimate(Latent(p, p, 3, 0.1f), sigma);
+  // The premise: M is far from constant over its offsets (else any weights would do).
+  float lo = m.data()[0];
+  float hi = lo;
+  for (const float v : m.data()) {
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+  }
+  ASSERT_GT(hi - lo, 0.1f);
+  const int h = 23;
+  const int w = 26;
+  for (const int s : {1, 2, 3, 4, 9}) {
+    SCOPED_TRACE(::testing::Message() << "stride " << s);
+    o.stride = s;
+    const PatchPriorVelocity prior(exemplars, o);
+    const Latent got = prior.x0_estimate(Latent(h, w, 3, 0.1f), sigma);
+    const Latent want = mosaic_of(m, h, w, s, true);
+    EXPECT_LT(max_abs_diff(got, want), 1e-5);
+    if (s == 2 || s == 3 || s == 4) {
+      // The plain mean of the same patches is measurably different (what the test tells apart).
+      EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, false), want), 1e-3);
+    }
+  }
+}
+
+// Mean |discrete Laplacian| (4-neighbour) per grid phase (y mod s, x mod s) over the interior, a
+// patch size away from the borders (where the grid is regular): how rough each phase is.
+std::vector<double> phase_roughness(const Latent& z, int s, int p) {
+  std::vector<double> sum(static_cast<std::size_t>(s * s), 0.0);
+  std::vector<int> count(sum.size(), 0);
+  for (int y = p; y < z.height() - p; ++y) {
+    for (int x = p; x < z.width() - p; ++x) {
+      const auto ph = static_cast<std::size_t>((y % s) * s + x % s);
+      for (int k = 0; k < z.channels(); ++k) {
+        sum[ph] += std::abs(4.0 * z.at(y, x, k) - z.at(y - 1, x, k) - z.at(y + 1, x, k) -
+                            z.at(y, x - 1, k) - z.at(y, x + 1, k));
+      }
+      count[ph] += z.channels();
+    }
+  }
+  for (std::size_t i = 0; i < sum.size(); ++i) sum[i] /= count[i];
+  return sum;
+}
+
+double mean_of(const std::vector<double>& v) {
+  double s = 0.0;
+  for (const double x : v) s += x;
+  return s / static_cast<double>(v.size());
+}
+
+TEST(PatchPrior, StrideThreeAddsLittleGridRoughnessOnASmoothInput) {
+  // A smooth input (two low-frequency waves per channel) and the prior of its own half-scale
+  // self-exemplar with flips, exact search, σ = 0.5: the posterior patches of neighbouring
+  // positions disagree a little, so which patches cover a pixel shows in the output. Stride 1
+  // averages all 49 everywhere (its roughness is the same at every phase); at stride 3 the
+  // covering set changes from one phase to the next. The trapezoid weights fade each patch out
+  // toward its edges; with the plain mean the 3-px grid roughly doubles the roughness.
+  // Measured (mean |Laplacian| over the interior, ×10⁻³): stride 1: 24.9, per phase 24.2 … 25.5;
+  // stride 3 trapezoid: 52.5 overall, per phase 31 … 88; stride 3 plain mean (the trapezoid
+  // reverted, in a scratch build): 120 overall, per phase 84 … 199. So the trapezoid halves the
+  // grid but does not remove it (phases (1, 1) and (2, 2) stay 3.5× rougher than stride 1). The
+  // bounds sit between the two.
+  auto waves = [](int n) {
+    Latent z(n, n, 3);
+    for (int y = 0; y < n; ++y) {
+      for (int x = 0; x < n; ++x) {
+        for (int k = 0; k < 3; ++k) {
+          z.at(y, x, k) = static_cast<float>(0.6 * std::sin(0.21 * x + 0.13 * y + k) +
+                                             0.3 * std::cos(0.17 * y - 0.09 * x + 2 * k));
+        }
+      }
+    }
+    return z;
+  };
+  const Latent x = waves(48);
+  const std::vector<Latent> exemplars = self_exemplars(x, std::vector<int>{2}, 7);
+  PatchPriorOptions o;
+  o.search = PatchSearch::exact;
+  const int p = o.patch_size;
+  const double sigma = 0.5;
+  const Latent ref = PatchPriorVelocity(exemplars, o).x0_estimate(x, sigma);
+  o.stride = 3;
+  const Latent est = PatchPriorVelocity(exemplars, o).x0_estimate(x, sigma);
+  const std::vector<double> r1 = phase_roughness(ref, 3, p);
+  const std::vector<double> r3 = phase_roughness(est, 3, p);
+  const double base = mean_of(r1);
+  const double lo = *std::min_element(r3.begin(), r3.end());
+  const double hi = *std::max_element(r3.begin(), r3.end());
+  std::printf("mean |Laplacian|: stride 1 %.4f (phases %.4f … %.4f), stride 3 %.4f (%.4f … %.4f)\n",
+              base, *std::min_element(r1.begin(), r1.end()),
+              *std::max_element(r1.begin(), r1.end()), mean_of(r3), lo, hi);
+  // The reference has no grid: stride 1 is equally rough at every phase.
+  for (const double v : r1) EXPECT_NEAR(v, base, 0.05 * base);
+  EXPECT_LT(mean_of(r3), 3.0 * base);  // trapezoid 2.1×, plain 4.8×
+  EXPECT_LT(hi, 5.0 * base);           // trapezoid 3.5×, plain 8.0×
+  // Both estimates denoise to the same degree (the weights do not trade accuracy for looks).
+  EXPECT_NEAR(rmse(est, x), rmse(ref, x), 0.3 * rmse(ref, x));
 }
 
 TEST(PatchPrior, RejectsBadInput) {

@@ -5,6 +5,7 @@
 #include "../camera_fixture.hpp"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -117,6 +118,164 @@ TEST(Projection, OneRefinedViewGivesItsImageExactly) {
   EXPECT_EQ(tex.color_at(p, -n), kTransparent);
   // A normal that is not unit length is normalized.
   expect_rgba(tex.color_at(p, 3.0f * n), {20.0f / 64.0f, 30.0f / 64.0f, 0.5f, 1.0f}, 1e-5f);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Catmull-Rom inside the surface, bilinear where the 4×4 footprint is not all valid.
+// ---------------------------------------------------------------------------------------------
+
+// A face-on view of make_quad(0.5) at 64 px, half extent 0.6: the quad covers pixels 5 … 58 in x
+// and y (its edges at px = 32 ± 26.67, see SilhouetteTexelsTakeTheObjectColourNotTheBackground).
+// Red is quadratic in the pixel column, green quadratic in the pixel row, blue constant; alpha is
+// the foreground. Colour is set on the background too (with alpha 0), so a tap that is wrongly
+// used there would not show by its colour: only the validity rule separates the two paths.
+constexpr float kCurve = 28.0f;  // red = ((x − 32)/28)², in [0, 1] on the quad's pixels
+float quad_red(double u) { return static_cast<float>(std::pow((u - 32.0) / kCurve, 2.0)); }
+float quad_green(double v) { return static_cast<float>(std::pow((v - 30.0) / kCurve, 2.0)); }
+
+Image quadratic_image(const GBuffer& g) {
+  Image image(g.camera.height, g.camera.width, 4);
+  for (int y = 0; y < image.height(); ++y) {
+    for (int x = 0; x < image.width(); ++x) {
+      image.at(y, x, 0) = std::min(quad_red(x), 1.0f);
+      image.at(y, x, 1) = std::min(quad_green(y), 1.0f);
+      image.at(y, x, 2) = 0.5f;
+      image.at(y, x, 3) = g.foreground.at(y, x);
+    }
+  }
+  return image;
+}
+
+// The bilinear blend of the 2×2 taps around continuous pixel (px, py), all taps valid (the
+// header's formula with alpha 1 everywhere).
+Eigen::Vector3f bilinear(const Image& image, double px, double py) {
+  const double fx = px - 0.5;
+  const double fy = py - 0.5;
+  const int x0 = static_cast<int>(std::floor(fx));
+  const int y0 = static_cast<int>(std::floor(fy));
+  const double ax = fx - x0;
+  const double ay = fy - y0;
+  Eigen::Vector3f out = Eigen::Vector3f::Zero();
+  for (int dy = 0; dy < 2; ++dy) {
+    for (int dx = 0; dx < 2; ++dx) {
+      const double b = (dx != 0 ? ax : 1.0 - ax) * (dy != 0 ? ay : 1.0 - ay);
+      for (int k = 0; k < 3; ++k) {
+        out[k] += static_cast<float>(b * image.at(y0 + dy, x0 + dx, k));
+      }
+    }
+  }
+  return out;
+}
+
+TEST(ProjectionCubic, QuadraticImagesComeBackExactlyInsideTheSurface) {
+  // Catmull-Rom (Keys' a = −½ cubic) reproduces quadratics exactly; bilinear misses a quadratic
+  // a·u² by a·t(1 − t) at fraction t, here up to 0.25/28² = 3.2e−4. Points whose 4×4 footprint
+  // lies well inside the quad must come back at the quadratic's value to float rounding.
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const GBuffer g = renderer.render(cam);
+  ASSERT_EQ(g.foreground.at(30, 5), 1.0f);
+  ASSERT_EQ(g.foreground.at(30, 58), 1.0f);
+  ASSERT_EQ(g.foreground.at(30, 4), 0.0f);
+  const Image image = quadratic_image(g);
+  ProjectionTexture tex;
+  tex.add_view({cam, image, g.depth, true});
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  int checked = 0;
+  for (const double px : {8.8, 12.3, 20.5, 27.65, 33.15, 40.9, 47.42, 55.71}) {
+    for (const double py : {8.25, 17.6, 30.62, 38.05, 49.9, 55.35}) {
+      SCOPED_TRACE(::testing::Message() << "px " << px << " py " << py);
+      const Eigen::Vector3f p = pixel_to_world(cam, {px, py}, 1.5).cast<float>();
+      ASSERT_NEAR(p.z(), 0.0f, 1e-6f);
+      const Eigen::Vector4f got = tex.color_at(p, n);
+      // Pixel index u at continuous coordinate px: u = px − ½ (pixel centres at u + ½).
+      const Eigen::Vector4f want(quad_red(px - 0.5), quad_green(py - 0.5), 0.5f, 1.0f);
+      expect_rgba(got, want, 2e-6f);
+      EXPECT_EQ(got[2], 0.5f);  // the constant channel stays exactly constant
+      // The tolerance is far below what bilinear gives at this point (counted below).
+      const Eigen::Vector3f lin = bilinear(image, px, py);
+      const float lin_err = std::max(std::abs(lin[0] - want[0]), std::abs(lin[1] - want[1]));
+      if (lin_err > 5e-5f) ++checked;
+    }
+  }
+  // Every sampled point is one where bilinear is off by > 25× the tolerance: the fractions are
+  // chosen with t(1 − t) ≥ 0.07 in some axis, a bilinear error ≥ 9e−5.
+  EXPECT_EQ(checked, 48);
+}
+
+TEST(ProjectionCubic, UniformRegionStaysExactlyItsColour) {
+  // Catmull-Rom weights sum to 1 only up to rounding; the colour must still be exactly the
+  // region's (not within an ulp) at arbitrary fractional positions.
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const Eigen::Vector3f rgb(0.3f, 0.7f, 0.123f);
+  ProjectionTexture tex;
+  tex.add_view(view_of(renderer, cam, rgb, true));
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(8.0, 56.0);  // 4×4 footprints inside the quad
+  for (int i = 0; i < 300; ++i) {
+    const double px = u(rng);
+    const double py = u(rng);
+    const Eigen::Vector3f p = pixel_to_world(cam, {px, py}, 1.5).cast<float>();
+    ASSERT_EQ(tex.color_at(p, n), Eigen::Vector4f(0.3f, 0.7f, 0.123f, 1.0f))
+        << "px " << px << " py " << py;
+  }
+}
+
+TEST(ProjectionCubic, FootprintTouchingTheSilhouetteFallsBackToBilinear) {
+  // Points whose 2×2 bilinear taps are all on the quad but whose 4×4 footprint reaches a
+  // background pixel (alpha 0, depth +inf): the colour is the bilinear formula, which differs
+  // from the quadratic (what Catmull-Rom would give on the quadratic image) by ≥ 1e−4 here.
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const GBuffer g = renderer.render(cam);
+  const Image image = quadratic_image(g);
+  ProjectionTexture tex;
+  tex.add_view({cam, image, g.depth, true});
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  // Right edge: fx = px − ½ ∈ [57, 58) puts the bilinear taps on columns 57, 58 (on the quad)
+  // and the cubic's on 56 … 59 (59 is background). Left edge: fx ∈ [5, 6): bilinear 5, 6, cubic
+  // 4 … 7 (4 is background). Top and bottom edges likewise in py.
+  struct Case {
+    double px, py;
+  };
+  for (const Case c : {Case{57.8, 30.3}, Case{58.2, 20.7}, Case{5.8, 33.3}, Case{6.35, 44.6},
+                       Case{30.3, 57.8}, Case{41.7, 5.75}, Case{57.75, 57.75}}) {
+    SCOPED_TRACE(::testing::Message() << "px " << c.px << " py " << c.py);
+    const int x0 = static_cast<int>(std::floor(c.px - 0.5));
+    const int y0 = static_cast<int>(std::floor(c.py - 0.5));
+    // The premise: the 2×2 taps are on the quad, the 4×4 footprint is not.
+    bool inner = true;
+    bool outer = true;
+    for (int dy = -1; dy <= 2; ++dy) {
+      for (int dx = -1; dx <= 2; ++dx) {
+        const bool fg = g.foreground.at(y0 + dy, x0 + dx) == 1.0f;
+        outer = outer && fg;
+        if (dx >= 0 && dx <= 1 && dy >= 0 && dy <= 1) inner = inner && fg;
+      }
+    }
+    ASSERT_TRUE(inner);
+    ASSERT_FALSE(outer);
+    const Eigen::Vector3f p = pixel_to_world(cam, {c.px, c.py}, 1.5).cast<float>();
+    const Eigen::Vector4f got = tex.color_at(p, n);
+    const Eigen::Vector3f lin = bilinear(image, c.px, c.py);
+    expect_rgba(got, {lin[0], lin[1], lin[2], 1.0f}, 2e-6f);
+    const float cubic_gap = std::max(std::abs(lin[0] - quad_red(c.px - 0.5)),
+                                     std::abs(lin[1] - quad_green(c.py - 0.5)));
+    EXPECT_GT(cubic_gap, 1e-4f);
+  }
+  // Control: one pixel further in on each side the footprint is all on the quad and the cubic
+  // takes over (the quadratic's value, not bilinear's).
+  for (const Case c : {Case{56.8, 30.3}, Case{6.8, 33.3}, Case{30.3, 56.8}, Case{41.7, 6.75}}) {
+    SCOPED_TRACE(::testing::Message() << "px " << c.px << " py " << c.py);
+    const Eigen::Vector3f p = pixel_to_world(cam, {c.px, c.py}, 1.5).cast<float>();
+    expect_rgba(tex.color_at(p, n), {quad_red(c.px - 0.5), quad_green(c.py - 0.5), 0.5f, 1.0f},
+                2e-6f);
+  }
 }
 
 TEST(Projection, TwoViewsBlendBySmoothstepWeights) {

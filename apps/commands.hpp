@@ -1,7 +1,8 @@
 #pragma once
 // Subcommands of the `elevate3d` tool. Each registers its options on the CLI11 app and returns
 // the function that runs it; the functions throw e3d::Error subclasses, which main() maps to exit
-// codes (0 ok; 1 bad input or usage: InputError, IoError, SolverError; 2 internal error).
+// codes (0 ok; 1 bad input or usage: InputError, IoError, BackendError, SolverError; 2 internal
+// error).
 
 #include <functional>
 

@@ -83,6 +83,11 @@ int main(int argc, char** argv) {
   } catch (const e3d::IoError& e) {
     spdlog::error("{}", e.what());
     return 1;
+  } catch (const e3d::BackendError& e) {
+    // A model server that is down, slow or breaks the contract: the message names the endpoint
+    // and the model; the user can start it, point --endpoint elsewhere, or resume later.
+    spdlog::error("{}", e.what());
+    return 1;
   } catch (const e3d::SolverError& e) {
     // A solver that does not converge on the user's data is a property of that data and the
     // options (e.g. --max-iterations), which the user can change: not an internal error.

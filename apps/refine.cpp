@@ -2,7 +2,9 @@
 // configuration of pipeline/config.hpp.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -10,14 +12,16 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
 #include "pipeline/refine.hpp"
+#include "pipeline/run_state.hpp"
+#include "views/presets.hpp"
 
 namespace e3d::cli {
 namespace {
@@ -33,6 +37,7 @@ struct RefineArgs {
   std::optional<std::uint64_t> seed;
   std::optional<std::string> prompt;
   std::optional<std::string> backend;
+  std::optional<std::string> endpoint;
   std::optional<int> resolution;
   std::optional<std::string> device;
   std::optional<std::string> method;
@@ -44,6 +49,13 @@ struct RefineArgs {
   bool quiet = false;
   bool log_json = false;
   bool print_config = false;
+  bool resume = false;
+
+  // Whether any option sets a config value (a resume without any reuses the stored config).
+  [[nodiscard]] bool sets_config() const {
+    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || resolution || device ||
+           method || max_views || export_faces || texture_only || geometry_only || no_depth_prior;
+  }
 };
 
 std::string default_run_dir(const std::string& output) {
@@ -51,13 +63,187 @@ std::string default_run_dir(const std::string& output) {
   return (p.parent_path() / (p.stem().string() + "_run")).string();
 }
 
-void run_refine(const RefineArgs& args) {
+using Clock = std::chrono::steady_clock;
+
+double seconds_between(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  const auto t = static_cast<long>(std::lround(s));
+  if (t >= 3600) return fmt::format("{}h{:02}m", t / 3600, (t / 60) % 60);
+  if (t >= 60) return fmt::format("{}m{:02}s", t / 60, t % 60);
+  return fmt::format("{}s", t);
+}
+
+std::string bar(double fraction, int width = 20) {
+  const int filled = static_cast<int>(std::lround(std::clamp(fraction, 0.0, 1.0) * width));
+  return "[" + std::string(static_cast<std::size_t>(filled), '#') +
+         std::string(static_cast<std::size_t>(width - filled), '-') + "]";
+}
+
+// Progress on stderr. On a terminal: two bars redrawn in place with \r (views: the main schedule's
+// position and an ETA for its remaining views from the mean seconds per refined view, then
+// "greedy", whose count is not known ahead; steps: the sampler's steps inside the view with an ETA
+// from their mean) and a summary line per finished view above them. Elsewhere: one line when a
+// view starts and one when it finishes.
+class Progress {
+ public:
+  Progress(bool tty, int max_views)
+      : tty_(tty),
+        max_views_(max_views),
+        main_total_(static_cast<int>(main_schedule().size())),
+        t0_(Clock::now()) {}
+
+  void resumed(const std::vector<RefineViewRecord>& done) {
+    for (const RefineViewRecord& r : done) count(r);
+    std::fprintf(stderr, "resuming after view %zu (%d refined)\n", done.size(), refined_);
+  }
+
+  void view_started(int order, const PlannedView& v) {
+    order_ = order;
+    main_ = v.source == PlannedView::Source::kMainSchedule;
+    main_index_ = v.index;
+    step_ = steps_ = 0;
+    view_t0_ = Clock::now();
+    if (!tty_) {
+      std::fprintf(
+          stderr, "view %d (%s, yaw %.0f, pitch %.0f)\n", order + 1,
+          main_ ? fmt::format("main {}/{}", main_index_ + 1, main_total_).c_str() : "greedy",
+          v.angles.yaw_deg, v.angles.pitch_deg);
+      return;
+    }
+    draw();
+  }
+
+  void sampler_step(int step, int steps) {
+    // SDEdit starts part-way into the schedule: the ETA counts from the first step reported.
+    if (step_ == 0) {
+      step_t0_ = Clock::now();
+      first_step_ = step;
+    }
+    step_ = step;
+    steps_ = steps;
+    if (tty_) draw();
+  }
+
+  void view_finished(const RefineViewRecord& r) {
+    count(r);
+    std::string stages;
+    for (const auto& [name, s] : r.seconds) stages += " " + name + " " + fmt::format("{:.1f}", s);
+    clear();
+    std::fprintf(stderr, "view %d %-11s score %.3f |%s s | %.0f s elapsed\n", r.order + 1,
+                 to_string(r.type), r.score, stages.c_str(), seconds_between(t0_, Clock::now()));
+    drawn_ = false;
+    std::fflush(stderr);
+  }
+
+  // Before the export: no bars left behind.
+  void done() {
+    clear();
+    std::fflush(stderr);
+  }
+
+ private:
+  void count(const RefineViewRecord& r) {
+    if (r.type == RefineType::kSkip) return;
+    ++refined_;
+    double total = 0.0;
+    for (const auto& [name, s] : r.seconds) total += s;
+    refined_seconds_ += total;
+  }
+
+  // Main views still to run after the current one, within --max-views.
+  [[nodiscard]] int main_views_left() const {
+    int left = main_ ? main_total_ - (main_index_ + 1) : 0;
+    if (max_views_ > 0) left = std::min(left, std::max(0, max_views_ - refined_ - 1));
+    return left;
+  }
+
+  void clear() {
+    if (!tty_ || !drawn_) return;
+    std::fputs("\r\033[K\033[1A\r\033[K", stderr);
+    drawn_ = false;
+  }
+
+  void draw() {
+    const auto now = Clock::now();
+    std::string views;
+    if (main_) {
+      // With --max-views below the schedule, the bar counts towards that limit.
+      const bool capped = max_views_ > 0 && max_views_ < main_total_;
+      const double fraction =
+          capped ? double(refined_) / max_views_ : double(main_index_) / main_total_;
+      views =
+          fmt::format("views {} view {} (main {}/{}{})", bar(fraction), order_ + 1, main_index_ + 1,
+                      main_total_, capped ? fmt::format(", max {}", max_views_) : std::string());
+      if (refined_ > 0) {
+        const double mean = refined_seconds_ / refined_;
+        const double eta =
+            std::max(0.0, mean - seconds_between(view_t0_, now)) + mean * main_views_left();
+        views += "  ETA " + format_duration(eta);
+      }
+    } else {
+      views = fmt::format("views {} view {} (greedy)", bar(1.0), order_ + 1);
+    }
+    std::string steps = "steps " + bar(steps_ > 0 ? double(step_) / steps_ : 0.0);
+    if (steps_ > 0) {
+      steps += fmt::format(" sampler {}/{}", step_, steps_);
+      if (step_ < steps_ && step_ > first_step_) {
+        const double per = seconds_between(step_t0_, now) / (step_ - first_step_);
+        steps += "  ETA " + format_duration(per * (steps_ - step_));
+      } else if (step_ == steps_) {
+        steps += "  geometry and projection";
+      }
+    } else {
+      steps += " planning and rendering";
+    }
+    clear();
+    std::fprintf(stderr, "%s\n%s", views.c_str(), steps.c_str());
+    drawn_ = true;
+    std::fflush(stderr);
+  }
+
+  bool tty_;
+  int max_views_;
+  int main_total_;
+  Clock::time_point t0_, view_t0_, step_t0_;
+  int order_ = 0;
+  bool main_ = true;
+  int main_index_ = 0;
+  int step_ = 0, steps_ = 0, first_step_ = 0;
+  int refined_ = 0;
+  double refined_seconds_ = 0.0;
+  bool drawn_ = false;
+};
+
+// The folder `path` will be written in must exist and take a file: checked before the long run.
+void check_output_folder(const std::string& output) {
+  const fs::path dir =
+      fs::path(output).parent_path().empty() ? fs::path(".") : fs::path(output).parent_path();
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    throw IoError("cannot write '" + output + "': its folder '" + dir.string() +
+                  "' does not exist (or is not a folder)");
+  }
+  check_writable_directory(dir, "the output's folder");
+}
+
+RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) {
   RefineConfig config;
+  const fs::path stored = fs::path(run_dir) / "config.yaml";
+  if (args.resume && !args.sets_config() && fs::is_regular_file(stored)) {
+    // A resume without config options continues with the run's own config.
+    load_config(config, stored);
+    return config;
+  }
   if (!args.config.empty()) load_config(config, args.config);
   for (const std::string& s : args.sets) apply_override(config, s);
   if (args.seed) config.run.seed = *args.seed;
   if (args.prompt) config.run.prompt = *args.prompt;
   if (args.backend) set_config_value(config, "run.backend", *args.backend);
+  if (args.endpoint) set_config_value(config, "run.endpoint", *args.endpoint);
   if (args.resolution) set_config_value(config, "run.resolution", std::to_string(*args.resolution));
   if (args.device) config.run.device = *args.device;
   if (args.method) set_config_value(config, "run.method", *args.method);
@@ -68,6 +254,13 @@ void run_refine(const RefineArgs& args) {
   if (args.texture_only) config.run.texture_only = true;
   if (args.geometry_only) config.run.geometry_only = true;
   if (args.no_depth_prior) config.run.depth_prior = false;
+  return config;
+}
+
+void run_refine(const RefineArgs& args) {
+  const std::string run_dir =
+      args.run_dir.empty() && !args.output.empty() ? default_run_dir(args.output) : args.run_dir;
+  const RefineConfig config = resolve_config(args, run_dir);
   validate_config(config);
   if (args.print_config) {
     std::fputs(config_to_yaml(config).c_str(), stdout);
@@ -81,49 +274,51 @@ void run_refine(const RefineArgs& args) {
   if (ext != ".glb" && ext != ".obj") {
     throw InputError("-o '" + args.output + "': the output must be .glb or .obj");
   }
-  const std::string run_dir = args.run_dir.empty() ? default_run_dir(args.output) : args.run_dir;
+  check_output_folder(args.output);
 
   ReadReport report;
   Mesh mesh = read_mesh(args.input, &report);
   for (const auto& w : report.warnings) spdlog::warn("{}", w);
 
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = Clock::now();
   const bool tty = isatty(STDERR_FILENO) != 0;
+  Progress progress(tty, config.run.max_views);
   RefineCallbacks cb;
-  int views_done = 0;
-  cb.view_started = [&](int order, const PlannedView& v) {
-    if (args.quiet) return;
-    std::fprintf(stderr, "view %d (%s, yaw %.0f, pitch %.0f)%s", order + 1,
-                 v.source == PlannedView::Source::kMainSchedule ? "main" : "greedy",
-                 v.angles.yaw_deg, v.angles.pitch_deg, tty ? "" : "\n");
-    std::fflush(stderr);
-  };
-  cb.sampler_step = [&](int step, int steps) {
-    if (args.quiet || !tty) return;
-    std::fprintf(stderr, "\r\033[Kview %d  sampler step %d/%d", views_done + 1, step, steps);
-    std::fflush(stderr);
-  };
+  if (!args.quiet) {
+    cb.resumed = [&](const std::vector<RefineViewRecord>& done) { progress.resumed(done); };
+    cb.view_started = [&](int order, const PlannedView& v) { progress.view_started(order, v); };
+    cb.sampler_step = [&](int step, int steps) { progress.sampler_step(step, steps); };
+  }
   cb.view_finished = [&](const RefineViewRecord& r) {
-    ++views_done;
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (args.log_json) {
-      nlohmann::json j{{"view", r.order}, {"yaw", r.angles.yaw_deg}, {"pitch", r.angles.pitch_deg},
-                       {"type", to_string(r.type)}, {"score", r.score}, {"seconds", r.seconds},
-                       {"elapsed", elapsed}};
+      nlohmann::json j{{"view", r.order},
+                       {"yaw", r.angles.yaw_deg},
+                       {"pitch", r.angles.pitch_deg},
+                       {"type", to_string(r.type)},
+                       {"score", r.score},
+                       {"seconds", r.seconds},
+                       {"elapsed", seconds_between(t0, Clock::now())}};
       std::printf("%s\n", j.dump().c_str());
       std::fflush(stdout);
     }
-    if (args.quiet) return;
-    std::string stages;
-    for (const auto& [name, s] : r.seconds) stages += " " + name + " " + fmt::format("{:.1f}", s);
-    std::fprintf(stderr, "%sview %d %-11s score %.3f |%s s | %.0f s elapsed\n",
-                 tty ? "\r\033[K" : "", r.order + 1, to_string(r.type), r.score, stages.c_str(),
-                 elapsed);
+    if (!args.quiet) progress.view_finished(r);
   };
-  const RefineResult result = refine_mesh(mesh, config, run_dir, cb);
-  write_mesh(args.output, result.mesh);
+  RefineOptions options;
+  options.resume = args.resume;
+  options.input_name = args.input;
+  RefineResult result;
+  try {
+    result = refine_mesh(mesh, config, run_dir, cb, options);
+  } catch (...) {
+    if (!args.quiet) progress.done();
+    throw;
+  }
+  if (!args.quiet) progress.done();
+  with_write_reason([&] { write_mesh(args.output, result.mesh); });
   if (!args.quiet) {
+    if (result.was_complete) {
+      spdlog::info("the run in {} had already finished; exported it again", run_dir);
+    }
     spdlog::info("refined {} in {:.0f} s ({} views); wrote {}; run directory {} (summary.png)",
                  args.input, result.seconds_total, result.views.size(), args.output, run_dir);
   }
@@ -136,13 +331,16 @@ Command add_refine(CLI::App& app) {
   app.add_option("input", args->input, "Model to refine (.glb .gltf .obj .ply)");
   app.add_option("-o,--output", args->output, "Refined model (.glb or .obj)");
   app.add_option("--run-dir", args->run_dir,
-                 "Run directory (default: OUTPUT's name + _run); must be new or empty");
+                 "Run directory (default: OUTPUT's name + _run); new or empty, or with --resume "
+                 "the directory of an earlier run");
   app.add_option("--config", args->config, "YAML config (configs/default.yaml lists every key)");
   app.add_option("--set", args->sets, "Override one config key: --set section.key=value")
       ->take_all();
   app.add_option("--seed", args->seed, "Seed of every random draw (run.seed)");
   app.add_option("--prompt", args->prompt, "Object description (run.prompt)");
-  app.add_option("--backend", args->backend, "Model backend (run.backend): builtin");
+  app.add_option("--backend", args->backend, "Model backend (run.backend): builtin | remote");
+  app.add_option("--endpoint", args->endpoint,
+                 "Server of the remote backend, e.g. http://127.0.0.1:8000 (run.endpoint)");
   app.add_option("--resolution", args->resolution,
                  "Pixels per view (run.resolution; builtin default 512, the paper 1024)");
   app.add_option("--device", args->device, "Reserved for served backends (run.device)");
@@ -153,6 +351,9 @@ Command add_refine(CLI::App& app) {
                "No geometry step; keep the input's UVs, topology and materials");
   app.add_flag("--geometry-only", args->geometry_only, "Refine geometry from the renders only");
   app.add_flag("--no-depth-prior", args->no_depth_prior, "BiNI without the depth prior");
+  app.add_flag("--resume", args->resume,
+               "Continue the run in the run directory after its last complete view (same result "
+               "as an uninterrupted run); without config options it reuses the run's config.yaml");
   app.add_flag("--quiet", args->quiet, "No progress output");
   app.add_flag("--log-json", args->log_json, "One JSON line per view on stdout");
   app.add_flag("--print-config", args->print_config,

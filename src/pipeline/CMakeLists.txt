@@ -12,3 +12,5 @@ target_link_libraries(elevate3d_pipeline
   PUBLIC elevate3d_texture elevate3d_views
   PRIVATE elevate3d_geometry elevate3d_backends elevate3d_io elevate3d_render
           nlohmann_json::nlohmann_json spdlog::spdlog opencv_core opencv_imgproc)
+# Run directory state: fingerprints, checkpoints, lossless records (resume, issue 6).
+target_sources(elevate3d_pipeline PRIVATE run_state.cpp)

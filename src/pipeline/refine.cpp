@@ -3,14 +3,16 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
+#include <cstring>
 #include <memory>
-#include <optional>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "core/atomic_write.hpp"
 #include "core/contact_sheet.hpp"
@@ -29,6 +31,7 @@
 #include "io/mesh_io.hpp"
 #include "models/luminance_relief.hpp"
 #include "models/registry.hpp"
+#include "pipeline/run_state.hpp"
 #include "render/gbuffer.hpp"
 #include "texture/bake.hpp"
 #include "texture/projection_texture.hpp"
@@ -118,7 +121,8 @@ Image side_by_side(const Image& left, const Image& right) {
 
 std::string view_folder_name(int order, const ViewAngles& a) {
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%02d_%+04d_%+03d", order, static_cast<int>(std::lround(a.yaw_deg)),
+  std::snprintf(buf, sizeof buf, "%02d_%+04d_%+03d", order,
+                static_cast<int>(std::lround(a.yaw_deg)),
                 static_cast<int>(std::lround(a.pitch_deg)));
   return buf;
 }
@@ -166,295 +170,534 @@ SamplerOptions sampler_options(const RefineConfig& c, const Backend& backend, Re
   return o;
 }
 
-void write_json(const fs::path& path, const nlohmann::json& j) {
-  write_atomically(path, [&](const fs::path& tmp) {
-    std::ofstream out(tmp, std::ios::binary);
-    out << j.dump(2) << "\n";
-    if (!out) throw IoError("cannot write '" + path.string() + "'");
-  });
-}
-
-nlohmann::json record_json(const RefineViewRecord& r) {
-  nlohmann::json j;
-  j["order"] = r.order;
-  j["yaw"] = r.angles.yaw_deg;
-  j["pitch"] = r.angles.pitch_deg;
-  j["source"] = r.source;
-  j["type"] = to_string(r.type);
-  j["score"] = r.score;
-  j["folder"] = r.folder;
-  j["seconds"] = r.seconds;
-  j["bini_outer_iterations"] = r.bini_outer_iterations;
-  j["bini_converged"] = r.bini_converged;
-  j["patch_vertices"] = r.patch_vertices;
-  j["mesh_faces"] = r.mesh_faces;
-  return j;
-}
-
 bool has_any_texture(const Mesh& m) {
   if (m.has_colors()) return true;
   return std::any_of(m.materials.begin(), m.materials.end(),
                      [](const Material& mt) { return mt.base_color_texture != nullptr; });
 }
 
-}  // namespace
+// ---- Writing the run directory.
 
-RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs::path& run_dir,
-                         const RefineCallbacks& callbacks) {
-  const auto t_run = Clock::now();
-  validate_config(config);
-  if (input.faces.empty()) throw InputError("refine: the input mesh has no faces");
-  if (fs::exists(run_dir) && !(fs::is_directory(run_dir) && fs::is_empty(run_dir))) {
+void write_text(const fs::path& path, const std::string& text) {
+  write_file_atomically(path, std::span<const char>(text.data(), text.size()));
+}
+
+void write_json(const fs::path& path, const nlohmann::json& j) {
+  write_text(path, j.dump(2) + "\n");
+}
+
+constexpr const char* kRefinedRaw = "refined.rawimg";
+constexpr const char* kReferenceRaw = "reference.rawimg";
+constexpr const char* kPatchRaw = "patch.rawmesh";
+constexpr const char* kMeshRaw = "mesh.rawmesh";
+
+// run.json: what the run directory was made from.
+nlohmann::json run_json(const RefineOptions& options, const std::string& input_hash,
+                        const std::string& config_hash) {
+  return {{"format", 1},
+          {"input", {{"name", options.input_name}, {"hash", input_hash}}},
+          {"config_hash", config_hash}};
+}
+
+// A view folder's name starts with its two-digit (or longer) order and '_'.
+bool is_view_folder_name(const std::string& name) {
+  std::size_t digits = 0;
+  while (digits < name.size() && std::isdigit(static_cast<unsigned char>(name[digits]))) ++digits;
+  return digits >= 2 && digits < name.size() && name[digits] == '_';
+}
+
+// Removes what a stopped run left beyond its checkpoint: view folders it does not list (killed
+// between writing a folder and the checkpoint) and temporary files and folders of atomic writes.
+void discard_unlisted(const fs::path& run_dir, const RunCheckpoint& checkpoint) {
+  std::vector<std::string> listed;
+  for (const CheckpointView& v : checkpoint.views) listed.push_back(v.record.folder);
+  std::vector<fs::path> doomed;
+  for (const fs::directory_entry& e : fs::directory_iterator(run_dir)) {
+    const std::string name = e.path().filename().string();
+    const bool temporary =
+        name.size() > 1 && name[0] == '.' && name.find(".tmp-") != std::string::npos;
+    const bool unlisted = e.is_directory() && is_view_folder_name(name) &&
+                          std::find(listed.begin(), listed.end(), name) == listed.end();
+    if (temporary || unlisted) doomed.push_back(e.path());
+  }
+  for (const fs::path& p : doomed) {
+    spdlog::info("refine --resume: removing '{}', which the checkpoint does not list", p.string());
+    std::error_code ec;
+    fs::remove_all(p, ec);
+    if (ec) throw IoError("cannot remove '" + p.string() + "': " + ec.message());
+  }
+}
+
+// Checks that `run_dir` (which holds run.json) belongs to this input and config.
+void check_same_run(const fs::path& run_dir, const nlohmann::json& run, const RefineConfig& config,
+                    const RefineOptions& options, const std::string& input_hash) {
+  const std::string then_name = run.at("input").at("name").get<std::string>();
+  const std::string then_hash = run.at("input").at("hash").get<std::string>();
+  if (then_hash != input_hash) {
+    const std::string was = "the run directory '" + run_dir.string() + "' was made from '" +
+                            then_name + "' (hash " + then_hash + ")";
+    if (then_name == options.input_name) {
+      throw InputError("refine --resume: " + was + ", and that input has changed since (hash " +
+                       input_hash + " now); give a new run directory");
+    }
+    throw InputError("refine --resume: " + was + ", not '" + options.input_name + "' (hash " +
+                     input_hash + "); give that input or a new run directory");
+  }
+  if (run.at("config_hash").get<std::string>() == config_fingerprint(config)) return;
+  const RefineConfig stored = parse_config_yaml(read_file(run_dir / "config.yaml"));
+  std::string keys;
+  for (const std::string& k : differing_config_keys(stored, config)) {
+    keys += (keys.empty() ? "" : ", ") + k + " (" + config_value(stored, k) + " then, " +
+            config_value(config, k) + " now)";
+  }
+  throw InputError("refine --resume: the config differs from the one the run in '" +
+                   run_dir.string() + "' was started with" +
+                   (keys.empty() ? std::string() : ", in " + keys) +
+                   "; resume without config options to reuse its config.yaml, or give a new run "
+                   "directory");
+}
+
+// Prepares `run_dir` for a fresh run or a resume. Returns the checkpoint to resume from (none:
+// start with the first view).
+std::optional<RunCheckpoint> prepare_run_directory(const fs::path& run_dir,
+                                                   const RefineConfig& config,
+                                                   const RefineOptions& options,
+                                                   const std::string& input_hash) {
+  std::error_code ec;
+  const bool empty =
+      !fs::exists(run_dir, ec) || (fs::is_directory(run_dir, ec) && fs::is_empty(run_dir, ec));
+  const bool is_run = fs::is_regular_file(run_dir / "run.json", ec);
+  if (!empty && !options.resume) {
     throw InputError("refine: the run directory '" + run_dir.string() +
-                     "' exists and is not empty; give a new one");
+                     "' exists and is not empty; give a new one" +
+                     (is_run ? std::string(", or --resume to continue the run in it") : ""));
   }
-  fs::create_directories(run_dir);
-  {
-    const std::string yaml = config_to_yaml(config);
-    write_atomically(run_dir / "config.yaml", [&](const fs::path& tmp) {
-      std::ofstream out(tmp, std::ios::binary);
-      out << yaml;
-      if (!out) throw IoError("cannot write '" + (run_dir / "config.yaml").string() + "'");
-    });
+  if (!empty && !is_run) {
+    throw InputError("refine --resume: '" + run_dir.string() +
+                     "' is not a run directory of elevate3d refine (it has no run.json); give the "
+                     "--run-dir of an earlier run, or a new one");
   }
-
-  Mesh base = input;
-  // The library's own check (loaders have run it already): NaN, ranges, degenerate faces.
-  sanitize_mesh(base, "the input mesh");
-  const Similarity to_unit = normalize_mesh(base);
-  if (!has_any_texture(base)) {
-    spdlog::warn("refine: the input has no texture or vertex colours; refining its flat colour");
+  if (empty && options.resume) {
+    spdlog::warn("refine --resume: nothing to resume in '{}'; starting a new run there",
+                 run_dir.string());
   }
-  const int res = config.run.resolution;
-  const bool geometry = !config.run.texture_only;
+  if (empty) {
+    fs::create_directories(run_dir, ec);
+    if (ec)
+      throw IoError("cannot create the run directory '" + run_dir.string() + "': " + ec.message());
+  }
+  check_writable_directory(run_dir, "the run directory");
+  if (empty) {
+    write_text(run_dir / "config.yaml", config_to_yaml(config));
+    write_json(run_dir / "run.json", run_json(options, input_hash, config_fingerprint(config)));
+    return std::nullopt;
+  }
+  nlohmann::json run;
+  try {
+    run = nlohmann::json::parse(read_file(run_dir / "run.json"));
+    check_same_run(run_dir, run, config, options, input_hash);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError("refine --resume: '" + (run_dir / "run.json").string() + "' is damaged (" +
+                     e.what() + "); give a new run directory");
+  }
+  const fs::path cp = run_dir / "checkpoint.json";
+  RunCheckpoint checkpoint;  // no checkpoint yet: stopped before the first view finished
+  if (fs::exists(cp, ec)) {
+    try {
+      checkpoint = checkpoint_from_json(nlohmann::json::parse(read_file(cp)), cp.string());
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError("refine --resume: '" + cp.string() + "' is damaged (" + e.what() +
+                       "); give a new run directory");
+    }
+  }
+  discard_unlisted(run_dir, checkpoint);
+  return checkpoint;
+}
 
-  auto renderer = std::make_shared<const MeshRenderer>(base);
-  ViewPlanner planner(base, renderer, planner_options(config));
+// ---- The loop's state.
 
+ProjectionOptions projection_options(const RefineConfig& c) {
   ProjectionOptions popt;
-  popt.cos_low = config.texture.cos_low;
-  popt.cos_high = config.texture.cos_high;
-  popt.unrefined_weight = config.texture.unrefined_weight;
-  popt.depth_tolerance_pixels = config.texture.depth_tolerance_pixels;
-  ProjectionTexture projection(popt);
-  // Deviation (see refine.hpp): the main schedule's coarse renders seed the projection texture.
-  std::vector<Camera> projection_cameras;
-  for (const ViewAngles& a : planner.options().main_views) {
-    const Camera cam = planner.camera_for(a, res, res);
-    RenderOptions ro;
-    ro.supersample = true;
-    const GBuffer g = renderer->render(cam, ro);
-    projection.add_view({cam, g.color, g.depth, false});
-    projection_cameras.push_back(cam);
-  }
+  popt.cos_low = c.texture.cos_low;
+  popt.cos_high = c.texture.cos_high;
+  popt.unrefined_weight = c.texture.unrefined_weight;
+  popt.depth_tolerance_pixels = c.texture.depth_tolerance_pixels;
+  return popt;
+}
 
-  Mesh current = base;
-  bool geometry_changed = false;
+struct Loop {
+  Loop(const RefineConfig& c, const fs::path& dir, const RefineCallbacks& cb)
+      : config(c),
+        run_dir(dir),
+        callbacks(cb),
+        resolution(c.run.resolution),
+        geometry(!c.run.texture_only),
+        projection(projection_options(c)),
+        predictor({c.normals.relief_strength, c.normals.relief_sigma_fine,
+                   c.normals.relief_sigma_coarse}) {}
+
+  const RefineConfig& config;
+  const fs::path& run_dir;
+  const RefineCallbacks& callbacks;
+  int resolution = 512;
+  bool geometry = true;                          // not texture-only
+  Mesh base;                                     // the normalized input
+  Mesh current;                                  // M_i
+  std::shared_ptr<const MeshRenderer> renderer;  // of `current`
+  std::optional<ViewPlanner> planner;
+  ProjectionTexture projection;
+  std::vector<Camera> projection_cameras;
   std::vector<Mesh> patches;
   std::vector<Camera> patch_cameras;
   std::optional<Image> reference;
-  RefineResult result;
-  nlohmann::json views_json = nlohmann::json::array();
-  const LuminanceReliefPredictor predictor({config.normals.relief_strength,
-                                            config.normals.relief_sigma_fine,
-                                            config.normals.relief_sigma_coarse});
-  int refined_count = 0;
-  int order = 0;
-  while (true) {
-    if (config.run.max_views > 0 && refined_count >= config.run.max_views) break;
-    auto t0 = Clock::now();
-    const std::optional<PlannedView> pv = planner.next_view();
-    if (!pv) break;
-    RefineViewRecord rec;
-    rec.order = order;
-    rec.angles = pv->angles;
-    rec.source = pv->source == PlannedView::Source::kMainSchedule ? "main" : "candidate";
-    if (callbacks.view_started) callbacks.view_started(order, *pv);
-    rec.seconds["plan"] = seconds_since(t0);
+  RunCheckpoint checkpoint;  // counts, flags and the records of the finished views
+  // The fusion whose mesh.rawmesh the current view's fusion made obsolete (−1: none): a resume
+  // reads only the last fusion's, so the older copy goes once the new checkpoint is on disk.
+  int superseded_fusion = -1;
+  LuminanceReliefPredictor predictor;
+};
 
-    // ---- Render M_i (projection colour once the mesh has lost its UVs).
-    t0 = Clock::now();
-    const Camera cam = planner.camera_for(pv->angles, res, res);
+// What one refined view produced (empty layers where a stage did not run).
+struct ViewWork {
+  GBuffer g;
+  ViewAssessment assessment;
+  Camera camera;
+  Image render_rgb, refined_rgb, refined;
+  Image pred, base_n, blend, depth_out, filter;
+  Mesh patch;
+  bool did_geometry = false;
+  bool fused = false;
+  bool set_reference = false;  // this view's refined_rgb became the reference
+  // A served backend's normal predictor (Marigold-E2E on a GPU worker, or `serve`'s built-in
+  // one); null for the in-process built-in backend, whose predictor is loop.predictor.
+  std::unique_ptr<NormalPredictor> served_normals;
+};
+
+// Deviation (see refine.hpp): the main schedule's coarse renders of the input seed the projection
+// texture, unrefined.
+void seed_projection(Loop& loop) {
+  for (const ViewAngles& a : loop.planner->options().main_views) {
+    const Camera cam = loop.planner->camera_for(a, loop.resolution, loop.resolution);
     RenderOptions ro;
     ro.supersample = true;
-    if (!current.has_uvs() && !current.has_colors()) ro.surface_color = &projection;
-    const GBuffer g = renderer->render(cam, ro);
-    rec.seconds["render"] = seconds_since(t0);
+    const GBuffer g = loop.renderer->render(cam, ro);
+    loop.projection.add_view({cam, g.color, g.depth, false});
+    loop.projection_cameras.push_back(cam);
+  }
+}
 
-    t0 = Clock::now();
-    const ViewAssessment a = planner.assess(g);
-    rec.seconds["plan"] += seconds_since(t0);
-    rec.score = a.score;
-    rec.type = a.type;
-    if (a.type == RefineType::kSkip) {
-      result.views.push_back(rec);
-      views_json.push_back(record_json(rec));
-      write_json(run_dir / "views.json", views_json);
-      if (callbacks.view_finished) callbacks.view_finished(rec);
-      ++order;
-      continue;
-    }
+// The view's refined image replaces the projection view of the same camera (a main view seeded
+// by seed_projection), or is added as a new one.
+void project_refined(Loop& loop, const Camera& cam, const Image& refined, const Image& depth) {
+  const auto same_camera = [&](const Camera& c) {
+    return c.width == cam.width && c.height == cam.height &&
+           std::abs(c.yaw_deg - cam.yaw_deg) < 1e-9 && std::abs(c.pitch_deg - cam.pitch_deg) < 1e-9;
+  };
+  int index = -1;
+  for (std::size_t j = 0; j < loop.projection_cameras.size(); ++j) {
+    if (same_camera(loop.projection_cameras[j])) index = static_cast<int>(j);
+  }
+  if (index < 0) {
+    loop.projection.add_view({cam, refined, depth, true});
+    loop.projection_cameras.push_back(cam);
+  } else {
+    loop.projection.set_image(index, refined, true);
+  }
+}
 
-    // ---- Texture: HFS-SDEdit on [reference | view].
-    t0 = Clock::now();
-    const Image render_rgb = over_white(g.color);
-    Image refined_rgb = render_rgb;
-    if (!config.run.geometry_only) {
-      BackendConfig bc;
-      bc.self_exemplar_source = render_rgb;
-      const Backend backend = make_backend(config.run.backend, bc);
-      SamplerInput si;
-      si.image = render_rgb;
-      si.prompt = "Orthographic camera. A two-view image grid. Image with a white background. " +
-                  config.run.prompt;
-      // Significant views are refined whole; minor and negligible ones inside the mask only.
-      if (a.type != RefineType::kSignificant) si.mask = a.mask;
-      if (reference) si.reference = *reference;
-      const SamplerOptions so =
-          sampler_options(config, backend, a.type, view_seed(config.run.seed, order));
-      const SampleResult sr = sample(*backend.codec, *backend.velocity, si, so,
-                                     [&](const StepInfo& s) {
-                                       if (callbacks.sampler_step) {
-                                         callbacks.sampler_step(s.step + 1, s.steps);
-                                       }
-                                       return true;
-                                     });
-      refined_rgb = sr.image;
-    }
-    const Image refined = cut_out(refined_rgb, g.color);
-    rec.seconds["sampler"] = seconds_since(t0);
+// The surface moved: every projection view's depth map (the occlusion test of the projection) is
+// re-rendered from the current mesh.
+void rerender_projection_depths(Loop& loop) {
+  for (std::size_t j = 0; j < loop.projection_cameras.size(); ++j) {
+    loop.projection.set_depth(static_cast<int>(j),
+                              loop.renderer->render(loop.projection_cameras[j]).depth);
+  }
+}
 
-    // ---- Geometry (significant and minor views).
-    Image pred, base_n, blend, depth_out, filter, w_u, w_v;
-    Mesh patch;
-    const bool do_geometry = geometry && a.type != RefineType::kNegligible;
-    if (do_geometry) {
-      t0 = Clock::now();
-      pred = predictor.predict(refined_rgb, g.foreground);
-      L0Options l0;
-      l0.lambda = config.geometry.l0_lambda;
-      l0.kappa = config.geometry.l0_kappa;
-      l0.beta_max = config.geometry.l0_beta_max;
-      base_n = l0_smooth_normals(g.normal, g.foreground, l0);
-      NormalBlendOptions nb;
-      nb.method = config.geometry.blend == "rnm"        ? NormalBlendMethod::kRnm
-                  : config.geometry.blend == "whiteout" ? NormalBlendMethod::kWhiteout
-                                                        : NormalBlendMethod::kUdn;
-      blend = blend_normals(base_n, pred, &g.foreground, nb);
-      rec.seconds["normals"] = seconds_since(t0);
-
-      t0 = Clock::now();
-      BiniInput bi;
-      bi.normals = blend;
-      bi.mask = g.foreground;
-      BiniOptions bo;
-      bo.k = config.geometry.bini_k;
-      bo.cg_tolerance = config.geometry.cg_tolerance;
-      bo.outer_tolerance = config.geometry.outer_tolerance;
-      bo.max_outer_iterations = config.geometry.max_outer_iterations;
-      bo.pixel_size = pixel_size(cam);
-      bo.throw_on_max_iterations = false;
-      if (config.run.depth_prior) {
-        bi.prior_depth = g.depth;
-        bi.kept_mask = kept_mask(a.mask, g.foreground);
-        bo.lambda1 = config.geometry.lambda1;
-        bo.lambda2 = config.geometry.lambda2;
-      } else {
-        bo.lambda1 = 0.0;
-        bo.lambda2 = 0.0;
-      }
-      const BiniResult br = integrate_bini(bi, bo);
-      rec.bini_outer_iterations = br.outer_iterations;
-      rec.bini_converged = br.converged;
-      depth_out = br.depth;
-      w_u = br.w_u;
-      w_v = br.w_v;
-      ReliabilityOptions rf;
-      rf.low = config.geometry.filter_low;
-      rf.high = config.geometry.filter_high;
-      rf.erosion = config.geometry.filter_erosion;
-      filter = reliability_mask(w_u, w_v, g.foreground, rf);
-      patch = patch_mesh(depth_out, blend, filter, cam);
-      rec.patch_vertices = static_cast<std::int64_t>(patch.positions.size());
-      rec.seconds["bini"] = seconds_since(t0);
-
-      if (!patch.faces.empty()) {
-        t0 = Clock::now();
-        patches.push_back(patch);
-        patch_cameras.push_back(cam);
-        FusionOptions fo;
-        fo.frontal_cosine = config.fusion.frontal_cosine;
-        fo.min_island_fraction = config.fusion.min_island_fraction;
-        fo.merge_distance_fraction = config.fusion.merge_distance;
-        fo.min_component_fraction = config.fusion.min_component_fraction;
-        fo.sample_points = config.fusion.points;
-        fo.octree_depth = config.fusion.octree_depth;
-        fo.density_trim_quantile = config.fusion.density_trim;
-        fo.seed = view_seed(config.run.seed, order) ^ 0x5bd1e995ULL;
-        current = fuse_patches(current, patch_cameras, patches, fo);
-        geometry_changed = true;
-        renderer = std::make_shared<const MeshRenderer>(current);
-        rec.seconds["fusion"] = seconds_since(t0);
-      }
-    }
-
-    // ---- Projection texture and planner.
-    t0 = Clock::now();
-    const auto same_camera = [&](const Camera& c) {
-      return c.width == cam.width && c.height == cam.height &&
-             std::abs(c.yaw_deg - cam.yaw_deg) < 1e-9 && std::abs(c.pitch_deg - cam.pitch_deg) < 1e-9;
-    };
-    int index = -1;
-    for (std::size_t j = 0; j < projection_cameras.size(); ++j) {
-      if (same_camera(projection_cameras[j])) index = static_cast<int>(j);
-    }
-    if (index < 0) {
-      projection.add_view({cam, refined, g.depth, true});
-      projection_cameras.push_back(cam);
+// Rebuilds the state after the checkpoint's last view from the files its views' folders hold:
+// the fused mesh of the last fusion, the planner (schedule position and refined set), the
+// projection texture (seeded as in a fresh run, then every refined image in order), the patches
+// and the reference. Depth maps are re-rendered from the current mesh: the loop's own depth maps
+// are renders of the mesh they were made on, and every fusion re-renders all of them, so each one
+// equals a render of the current mesh (depth is one sample per pixel, with or without
+// supersampling). The planner's refined views up to the last fusion had their depth re-rendered
+// by set_mesh (mark_refined without a depth map renders the same); later ones keep the loop's.
+void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
+  const auto folder = [&](const CheckpointView& v) { return loop.run_dir / v.record.folder; };
+  if (checkpoint.last_fusion_order >= 0) {
+    const auto& fused = checkpoint.views.at(static_cast<std::size_t>(checkpoint.last_fusion_order));
+    loop.current = read_raw_mesh(folder(fused) / kMeshRaw);
+    loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
+    const PlannerOptions po = loop.planner->options();
+    loop.planner.emplace(loop.current, loop.renderer, po);
+  }
+  loop.planner->restore(checkpoint.planner);
+  for (const CheckpointView& v : checkpoint.views) {
+    if (v.record.type == RefineType::kSkip) continue;
+    const Image refined = read_raw_image(folder(v) / kRefinedRaw);
+    Image depth = loop.renderer->render(v.camera).depth;
+    project_refined(loop, v.camera, refined, depth);
+    if (v.record.order <= checkpoint.last_fusion_order) {
+      loop.planner->mark_refined(v.camera);
     } else {
-      projection.set_image(index, refined, true);
+      loop.planner->mark_refined(v.camera, std::move(depth));
     }
-    planner.mark_refined(cam, g.depth);
-    if (geometry_changed && rec.seconds.count("fusion")) {
-      // The surface moved: every view's depth map (occlusion of the projection) and the
-      // planner's visibility maps are re-rendered from the fused mesh.
-      for (std::size_t j = 0; j < projection_cameras.size(); ++j) {
-        projection.set_depth(static_cast<int>(j), renderer->render(projection_cameras[j]).depth);
-      }
-      planner.set_mesh(current, renderer);
+    if (v.has_patch) {
+      loop.patches.push_back(read_raw_mesh(folder(v) / kPatchRaw));
+      loop.patch_cameras.push_back(v.camera);
     }
-    if (!reference) reference = refined_rgb;
-    rec.seconds["projection"] = seconds_since(t0);
-    rec.mesh_faces = static_cast<std::int64_t>(current.faces.size());
+    if (!loop.reference) loop.reference = read_raw_image(folder(v) / kReferenceRaw);
+  }
+  if (checkpoint.last_fusion_order >= 0) rerender_projection_depths(loop);
+  loop.checkpoint = checkpoint;
+}
 
-    // ---- The view's folder, written atomically.
-    rec.folder = view_folder_name(order, pv->angles);
-    write_directory_atomically(run_dir / rec.folder, [&](const fs::path& dir) {
-      write_image(dir / "render.png", g.color);
-      write_image(dir / "mask.png", a.mask);
-      if (reference && refined_count > 0) write_image(dir / "grid.png", side_by_side(*reference, render_rgb));
-      write_image(dir / "refined.png", refined);
-      write_image(dir / "depth_prior.exr", g.depth, BitDepth::kFloat);
-      if (do_geometry) {
-        write_image(dir / "normals_pred.png", normals_to_color(pred, g.foreground));
-        write_image(dir / "normals_base.png", normals_to_color(base_n, g.foreground));
-        write_image(dir / "normals_blend.png", normals_to_color(blend, g.foreground));
-        write_image(dir / "depth.exr", depth_out, BitDepth::kFloat);
-        write_image(dir / "filter_mask.png", filter);
-        if (!patch.faces.empty()) write_ply(dir / "patch.ply", patch);
-        if (rec.seconds.count("fusion")) write_ply(dir / "mesh.ply", current);
+// checkpoint.json (everything a resume needs besides the view folders) and views.json (for
+// people and scripts), both rewritten after every view.
+void write_checkpoint(const Loop& loop) {
+  write_json(loop.run_dir / "checkpoint.json", checkpoint_to_json(loop.checkpoint));
+  nlohmann::json views = nlohmann::json::array();
+  for (const CheckpointView& v : loop.checkpoint.views) views.push_back(record_to_json(v.record));
+  write_json(loop.run_dir / "views.json", views);
+}
+
+void finish_view(Loop& loop, const RefineViewRecord& rec, const Camera& camera, bool has_patch) {
+  loop.checkpoint.views.push_back({rec, camera, has_patch});
+  loop.checkpoint.next_order = rec.order + 1;
+  if (rec.type != RefineType::kSkip) ++loop.checkpoint.refined_count;
+  loop.checkpoint.planner = loop.planner->state();
+  write_checkpoint(loop);
+  if (loop.superseded_fusion >= 0) {
+    // Raw fused meshes are large (tens of MB at the defaults); mesh.ply stays for people.
+    const auto& old = loop.checkpoint.views.at(static_cast<std::size_t>(loop.superseded_fusion));
+    std::error_code ec;
+    fs::remove(loop.run_dir / old.record.folder / kMeshRaw, ec);
+    loop.superseded_fusion = -1;
+  }
+  if (loop.callbacks.view_finished) loop.callbacks.view_finished(rec);
+}
+
+// HFS-SDEdit on [reference | view] (or the render itself for geometry-only runs).
+void refine_texture(Loop& loop, ViewWork& w, int order) {
+  const RefineConfig& config = loop.config;
+  w.render_rgb = over_white(w.g.color);
+  w.refined_rgb = w.render_rgb;
+  if (!config.run.geometry_only) {
+    BackendConfig bc;
+    bc.self_exemplar_source = w.render_rgb;
+    bc.remote = remote_options(config);
+    Backend backend = make_backend(config.run.backend, bc);
+    if (config.run.backend != "builtin") w.served_normals = std::move(backend.normals);
+    SamplerInput si;
+    si.image = w.render_rgb;
+    si.prompt = "Orthographic camera. A two-view image grid. Image with a white background. " +
+                config.run.prompt;
+    // Significant views are refined whole; minor and negligible ones inside the mask only.
+    if (w.assessment.type != RefineType::kSignificant) si.mask = w.assessment.mask;
+    if (loop.reference) si.reference = *loop.reference;
+    const SamplerOptions so =
+        sampler_options(config, backend, w.assessment.type, view_seed(config.run.seed, order));
+    const SampleResult sr =
+        sample(*backend.codec, *backend.velocity, si, so, [&](const StepInfo& s) {
+          if (loop.callbacks.sampler_step) loop.callbacks.sampler_step(s.step + 1, s.steps);
+          return true;
+        });
+    w.refined_rgb = sr.image;
+  }
+  w.refined = cut_out(w.refined_rgb, w.g.color);
+}
+
+// Detail normals → L0 base → blend → regularized BiNI → filter → patch.
+void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
+  const RefineConfig& config = loop.config;
+  const GBuffer& g = w.g;
+  auto t0 = Clock::now();
+  if (config.run.backend != "builtin" && !w.served_normals) {
+    // Geometry-only runs make no sampler backend; the served predictor still does the normals.
+    BackendConfig bc;
+    bc.self_exemplar_source = w.render_rgb;
+    bc.remote = remote_options(config);
+    w.served_normals = make_backend(config.run.backend, bc).normals;
+  }
+  const NormalPredictor& predictor =
+      w.served_normals ? *w.served_normals : static_cast<const NormalPredictor&>(loop.predictor);
+  w.pred = predictor.predict(w.refined_rgb, g.foreground);
+  L0Options l0;
+  l0.lambda = config.geometry.l0_lambda;
+  l0.kappa = config.geometry.l0_kappa;
+  l0.beta_max = config.geometry.l0_beta_max;
+  w.base_n = l0_smooth_normals(g.normal, g.foreground, l0);
+  NormalBlendOptions nb;
+  nb.method = config.geometry.blend == "rnm"        ? NormalBlendMethod::kRnm
+              : config.geometry.blend == "whiteout" ? NormalBlendMethod::kWhiteout
+                                                    : NormalBlendMethod::kUdn;
+  w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
+  rec.seconds["normals"] = seconds_since(t0);
+
+  t0 = Clock::now();
+  BiniInput bi;
+  bi.normals = w.blend;
+  bi.mask = g.foreground;
+  BiniOptions bo;
+  bo.k = config.geometry.bini_k;
+  bo.cg_tolerance = config.geometry.cg_tolerance;
+  bo.outer_tolerance = config.geometry.outer_tolerance;
+  bo.max_outer_iterations = config.geometry.max_outer_iterations;
+  bo.pixel_size = pixel_size(w.camera);
+  bo.throw_on_max_iterations = false;
+  if (config.run.depth_prior) {
+    bi.prior_depth = g.depth;
+    bi.kept_mask = kept_mask(w.assessment.mask, g.foreground);
+    bo.lambda1 = config.geometry.lambda1;
+    bo.lambda2 = config.geometry.lambda2;
+  } else {
+    bo.lambda1 = 0.0;
+    bo.lambda2 = 0.0;
+  }
+  const BiniResult br = integrate_bini(bi, bo);
+  rec.bini_outer_iterations = br.outer_iterations;
+  rec.bini_converged = br.converged;
+  w.depth_out = br.depth;
+  ReliabilityOptions rf;
+  rf.low = config.geometry.filter_low;
+  rf.high = config.geometry.filter_high;
+  rf.erosion = config.geometry.filter_erosion;
+  w.filter = reliability_mask(br.w_u, br.w_v, g.foreground, rf);
+  w.patch = patch_mesh(w.depth_out, w.blend, w.filter, w.camera);
+  rec.patch_vertices = static_cast<std::int64_t>(w.patch.positions.size());
+  rec.seconds["bini"] = seconds_since(t0);
+  w.did_geometry = true;
+}
+
+// Fusion by Poisson of the current mesh with every patch so far → M̃_i.
+void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
+  const RefineConfig& config = loop.config;
+  const auto t0 = Clock::now();
+  loop.patches.push_back(w.patch);
+  loop.patch_cameras.push_back(w.camera);
+  FusionOptions fo;
+  fo.frontal_cosine = config.fusion.frontal_cosine;
+  fo.min_island_fraction = config.fusion.min_island_fraction;
+  fo.merge_distance_fraction = config.fusion.merge_distance;
+  fo.min_component_fraction = config.fusion.min_component_fraction;
+  fo.sample_points = config.fusion.points;
+  fo.octree_depth = config.fusion.octree_depth;
+  fo.density_trim_quantile = config.fusion.density_trim;
+  fo.seed = view_seed(config.run.seed, order) ^ 0x5bd1e995ULL;
+  // One thread: Open3D's PoissonRecon with several threads sums in a scheduling-dependent order, so
+  // two runs of the same input differ in the last bits (found by the resume test) and a resumed
+  // run could not reproduce an uninterrupted one. One thread is reproducible, and on these busy
+  // 2-core machines also faster (FusionOptions::threads).
+  fo.threads = 1;
+  loop.current = fuse_patches(loop.current, loop.patch_cameras, loop.patches, fo);
+  loop.checkpoint.geometry_changed = true;
+  loop.superseded_fusion = loop.checkpoint.last_fusion_order;
+  loop.checkpoint.last_fusion_order = order;
+  loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
+  w.fused = true;
+  rec.seconds["fusion"] = seconds_since(t0);
+}
+
+// The view's folder, written atomically: the files for people, and the raw state a resume reads.
+void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewRecord& rec) {
+  with_write_reason([&] {
+    write_directory_atomically(loop.run_dir / rec.folder, [&](const fs::path& dir) {
+      write_image(dir / "render.png", w.g.color);
+      write_image(dir / "mask.png", w.assessment.mask);
+      if (loop.reference && loop.checkpoint.refined_count > 0) {
+        write_image(dir / "grid.png", side_by_side(*loop.reference, w.render_rgb));
+      }
+      write_image(dir / "refined.png", w.refined);
+      write_image(dir / "depth_prior.exr", w.g.depth, BitDepth::kFloat);
+      write_raw_image(dir / kRefinedRaw, w.refined);
+      if (w.set_reference) write_raw_image(dir / kReferenceRaw, *loop.reference);
+      if (w.did_geometry) {
+        write_image(dir / "normals_pred.png", normals_to_color(w.pred, w.g.foreground));
+        write_image(dir / "normals_base.png", normals_to_color(w.base_n, w.g.foreground));
+        write_image(dir / "normals_blend.png", normals_to_color(w.blend, w.g.foreground));
+        write_image(dir / "depth.exr", w.depth_out, BitDepth::kFloat);
+        write_image(dir / "filter_mask.png", w.filter);
+        if (!w.patch.faces.empty()) {
+          write_ply(dir / "patch.ply", w.patch);
+          write_raw_mesh(dir / kPatchRaw, w.patch);
+        }
+        if (w.fused) {
+          write_ply(dir / "mesh.ply", loop.current);
+          write_raw_mesh(dir / kMeshRaw, loop.current);
+        }
       }
     });
-    ++refined_count;
-    result.views.push_back(rec);
-    views_json.push_back(record_json(rec));
-    write_json(run_dir / "views.json", views_json);
-    if (callbacks.view_finished) callbacks.view_finished(rec);
-    ++order;
+  });
+}
+
+// One planned view, start to finish. Returns false when the planner has no view left.
+bool run_view(Loop& loop) {
+  const int order = loop.checkpoint.next_order;
+  auto t0 = Clock::now();
+  const std::optional<PlannedView> pv = loop.planner->next_view();
+  if (!pv) return false;
+  RefineViewRecord rec;
+  rec.order = order;
+  rec.angles = pv->angles;
+  rec.source = pv->source == PlannedView::Source::kMainSchedule ? "main" : "candidate";
+  if (loop.callbacks.view_started) loop.callbacks.view_started(order, *pv);
+  rec.seconds["plan"] = seconds_since(t0);
+
+  // ---- Render M_i (projection colour once the mesh has lost its UVs).
+  t0 = Clock::now();
+  ViewWork w;
+  w.camera = loop.planner->camera_for(pv->angles, loop.resolution, loop.resolution);
+  RenderOptions ro;
+  ro.supersample = true;
+  if (!loop.current.has_uvs() && !loop.current.has_colors()) ro.surface_color = &loop.projection;
+  w.g = loop.renderer->render(w.camera, ro);
+  rec.seconds["render"] = seconds_since(t0);
+
+  t0 = Clock::now();
+  w.assessment = loop.planner->assess(w.g);
+  rec.seconds["plan"] += seconds_since(t0);
+  rec.score = w.assessment.score;
+  rec.type = w.assessment.type;
+  if (rec.type == RefineType::kSkip) {
+    finish_view(loop, rec, w.camera, false);
+    return true;
   }
 
-  // ---- Export in the input's frame.
-  const auto t_export = Clock::now();
+  t0 = Clock::now();
+  refine_texture(loop, w, order);
+  rec.seconds["sampler"] = seconds_since(t0);
+
+  if (loop.geometry && rec.type != RefineType::kNegligible) {
+    refine_geometry(loop, w, rec);
+    if (!w.patch.faces.empty()) fuse(loop, w, rec, order);
+  }
+
+  // ---- Projection texture and planner.
+  t0 = Clock::now();
+  project_refined(loop, w.camera, w.refined, w.g.depth);
+  loop.planner->mark_refined(w.camera, w.g.depth);
+  if (w.fused) {
+    // The planner's visibility maps too are re-rendered from the fused mesh.
+    rerender_projection_depths(loop);
+    loop.planner->set_mesh(loop.current, loop.renderer);
+  }
+  if (!loop.reference) {
+    loop.reference = w.refined_rgb;
+    w.set_reference = true;
+  }
+  rec.seconds["projection"] = seconds_since(t0);
+  rec.mesh_faces = static_cast<std::int64_t>(loop.current.faces.size());
+
+  rec.folder = view_folder_name(order, pv->angles);
+  write_view_folder(loop, w, rec);
+  finish_view(loop, rec, w.camera, !w.patch.faces.empty());
+  return true;
+}
+
+// Export (decimate, atlas, bake, pad) in the input's frame.
+Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit,
+                  ExportStats* stats) {
+  const RefineConfig& config = loop.config;
   const Similarity to_original = to_unit.inverse();
   ExportOptions eo;
   eo.export_faces = config.output.faces;
@@ -462,36 +705,89 @@ RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs
   eo.atlas.gutter = config.output.gutter;
   eo.bake.resolution = config.output.resolution;
   eo.bake.padding_passes = config.output.padding_passes;
-  if (!geometry_changed && base.has_uvs()) {
+  if (!loop.checkpoint.geometry_changed && loop.base.has_uvs()) {
     // Texture-only (or no view changed the geometry): keep the input's UVs, topology and
     // materials, re-baking their textures from the projection.
     BakeOptions bo = eo.bake;
-    result.mesh = bake_into_input_uvs(base, projection, bo, &result.export_stats.bake);
+    Mesh out = bake_into_input_uvs(loop.base, loop.projection, bo, &stats->bake);
     // The input's own positions, not the round trip through the normalization: with its UVs
     // and faces, the output's geometry buffers are then the input's, byte for byte.
-    result.mesh.positions = input.positions;
-  } else {
-    result.mesh = make_export_mesh(current, projection, to_original, eo, &result.export_stats);
+    out.positions = input.positions;
+    return out;
   }
-  result.seconds_export = seconds_since(t_export);
-  write_mesh(run_dir / "refined.glb", result.mesh);
+  return make_export_mesh(loop.current, loop.projection, to_original, eo, stats);
+}
 
-  // ---- summary.png: input vs refined from 4 views.
-  {
-    Mesh refined_unit = result.mesh;
-    apply_similarity(refined_unit, to_unit);
-    const MeshRenderer before(base);
-    const MeshRenderer after(refined_unit);
-    std::vector<ContactSheetTile> tiles;
-    for (const double yaw : {0.0, 90.0, 180.0, 270.0}) {
-      const Camera c = fit_camera(base, yaw, 20.0, 384, 384);
-      RenderOptions ro;
-      ro.supersample = true;
-      tiles.push_back({before.render(c, ro).color, "input " + std::to_string(static_cast<int>(yaw))});
-      tiles.push_back({after.render(c, ro).color, "refined " + std::to_string(static_cast<int>(yaw))});
-    }
-    write_image(run_dir / "summary.png", make_contact_sheet(tiles, 4));
+// summary.png: input vs refined from 4 views.
+void write_summary(const Loop& loop, const Mesh& exported, const Similarity& to_unit) {
+  Mesh refined_unit = exported;
+  apply_similarity(refined_unit, to_unit);
+  const MeshRenderer before(loop.base);
+  const MeshRenderer after(refined_unit);
+  std::vector<ContactSheetTile> tiles;
+  for (const double yaw : {0.0, 90.0, 180.0, 270.0}) {
+    const Camera c = fit_camera(loop.base, yaw, 20.0, 384, 384);
+    RenderOptions ro;
+    ro.supersample = true;
+    tiles.push_back({before.render(c, ro).color, "input " + std::to_string(static_cast<int>(yaw))});
+    tiles.push_back(
+        {after.render(c, ro).color, "refined " + std::to_string(static_cast<int>(yaw))});
   }
+  with_write_reason(
+      [&] { write_image(loop.run_dir / "summary.png", make_contact_sheet(tiles, 4)); });
+}
+
+}  // namespace
+
+RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs::path& run_dir,
+                         const RefineCallbacks& callbacks, const RefineOptions& options) {
+  const auto t_run = Clock::now();
+  validate_config(config);
+  if (input.faces.empty()) throw InputError("refine: the input mesh has no faces");
+  const std::string input_hash = mesh_fingerprint(input);
+  const std::optional<RunCheckpoint> resume_from =
+      prepare_run_directory(run_dir, config, options, input_hash);
+  const bool was_complete = resume_from && fs::exists(run_dir / "refined.glb");
+
+  Loop loop(config, run_dir, callbacks);
+  loop.base = input;
+  // The library's own check (loaders have run it already): NaN, ranges, degenerate faces.
+  sanitize_mesh(loop.base, "the input mesh");
+  const Similarity to_unit = normalize_mesh(loop.base);
+  if (!has_any_texture(loop.base)) {
+    spdlog::warn("refine: the input has no texture or vertex colours; refining its flat colour");
+  }
+  loop.current = loop.base;
+  loop.renderer = std::make_shared<const MeshRenderer>(loop.base);
+  loop.planner.emplace(loop.base, loop.renderer, planner_options(config));
+  seed_projection(loop);
+
+  RefineResult result;
+  if (resume_from) {
+    restore_loop(loop, *resume_from);
+    result.resumed_views = static_cast<int>(loop.checkpoint.views.size());
+    result.was_complete = was_complete;
+    if (was_complete) {
+      spdlog::info("refine --resume: the run in '{}' had finished; exporting it again",
+                   run_dir.string());
+    }
+    if (callbacks.resumed) {
+      std::vector<RefineViewRecord> done;
+      for (const CheckpointView& v : loop.checkpoint.views) done.push_back(v.record);
+      callbacks.resumed(done);
+    }
+  }
+
+  while (config.run.max_views <= 0 || loop.checkpoint.refined_count < config.run.max_views) {
+    if (!run_view(loop)) break;
+  }
+  for (const CheckpointView& v : loop.checkpoint.views) result.views.push_back(v.record);
+
+  const auto t_export = Clock::now();
+  result.mesh = export_model(loop, input, to_unit, &result.export_stats);
+  result.seconds_export = seconds_since(t_export);
+  with_write_reason([&] { write_mesh(run_dir / "refined.glb", result.mesh); });
+  write_summary(loop, result.mesh, to_unit);
   result.seconds_total = seconds_since(t_run);
   return result;
 }

@@ -15,6 +15,8 @@
 
 #include "core/image.hpp"
 #include "core/image_io.hpp"
+#include "core/mesh.hpp"
+#include "io/mesh_io.hpp"
 #include "run_cli.hpp"
 
 namespace e3d {
@@ -185,6 +187,134 @@ TEST_F(ServeCli, RemoteWithoutAServerFailsClearly) {
                                            quoted(dir_ / "o.png") + " --backend remote");
   EXPECT_EQ(none.code, 1);
   EXPECT_NE(none.out.find("needs an endpoint"), std::string::npos) << none.out;
+}
+
+// Two refined views of spot at 96 px: the second has a reference half, a mask and a fusion.
+const std::string kRefineSmall =
+    " --resolution 96 --max-views 2 --set fusion.points=20000 --set fusion.octree_depth=6"
+    " --export-faces 1500 --set export.resolution=256 --set sampler.steps=4 --quiet";
+
+float max_texel_diff(const Mesh& a, const Mesh& b) {
+  EXPECT_EQ(a.materials.size(), b.materials.size());
+  float m = 0.0f;
+  for (std::size_t i = 0; i < std::min(a.materials.size(), b.materials.size()); ++i) {
+    const auto& ta = a.materials[i].base_color_texture;
+    const auto& tb = b.materials[i].base_color_texture;
+    EXPECT_EQ(ta == nullptr, tb == nullptr);
+    if (ta && tb) m = std::max(m, max_abs_diff(*ta, *tb));
+  }
+  return m;
+}
+
+float max_position_diff(const Mesh& a, const Mesh& b) {
+  EXPECT_EQ(a.positions.size(), b.positions.size());
+  float m = 0.0f;
+  for (std::size_t i = 0; i < std::min(a.positions.size(), b.positions.size()); ++i) {
+    m = std::max(m, (a.positions[i] - b.positions[i]).cwiseAbs().maxCoeff());
+  }
+  return m;
+}
+
+// The goal test: `refine --backend remote` against `serve` gives the in-process model
+// (its sampler and normals called over loopback), view by view and at the end.
+TEST_F(ServeCli, RefineRemoteEqualsInProcess) {
+  ServeProcess server("");
+  ASSERT_GT(server.port(), 0) << server.log();
+  const fs::path spot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
+  const CliRun a = testing_cli::run_cli("refine " + quoted(spot) + " -o " +
+                                        quoted(dir_ / "local.glb") + kRefineSmall);
+  ASSERT_EQ(a.code, 0) << a.out;
+  const CliRun b = testing_cli::run_cli("refine " + quoted(spot) + " -o " +
+                                        quoted(dir_ / "remote.glb") + kRefineSmall +
+                                        " --backend remote --endpoint " + server.endpoint());
+  ASSERT_EQ(b.code, 0) << b.out;
+  int views = 0;
+  for (const auto& entry : fs::directory_iterator(dir_ / "local_run")) {
+    if (!fs::exists(entry.path() / "refined.png")) continue;
+    const fs::path other = dir_ / "remote_run" / entry.path().filename() / "refined.png";
+    ASSERT_TRUE(fs::exists(other)) << other;
+    EXPECT_LE(max_abs_diff(read_image(entry.path() / "refined.png"), read_image(other)), 1e-5f)
+        << entry.path().filename();
+    ++views;
+  }
+  EXPECT_EQ(views, 2);
+  const Mesh la = read_mesh(dir_ / "local.glb");
+  const Mesh rb = read_mesh(dir_ / "remote.glb");
+  const float dp = max_position_diff(la, rb);
+  const float dt = max_texel_diff(la, rb);
+  std::printf("refine 96 px, 2 views: max |remote - in-process| positions %g, texels %g\n", dp, dt);
+  EXPECT_LE(dp, 1e-5f);
+  EXPECT_LE(dt, 1e-5f);
+  EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
+}
+
+// A server that goes away during a run: a clear error naming it, the finished views stay, and
+// `--resume` against a server at another port (the endpoint is not part of the run's identity)
+// finishes the run.
+TEST_F(ServeCli, RefineKeepsFinishedViewsWhenTheServerGoesAwayAndResumes) {
+  const fs::path spot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
+  const fs::path out = dir_ / "out.glb";
+  const fs::path log = dir_ / "refine.log";
+  const std::string args = " --resolution 96 --max-views 3 --set fusion.points=20000"
+                           " --set fusion.octree_depth=6 --export-faces 1500"
+                           " --set export.resolution=256 --set sampler.steps=4 --quiet"
+                           " --backend remote --set remote.retries=0";
+  ServeProcess first("");
+  ASSERT_GT(first.port(), 0) << first.log();
+  const std::string cmd = std::string("exec ") + E3D_CLI + " refine " + quoted(spot) + " -o " +
+                          quoted(out) + args + " --endpoint " + first.endpoint() + " >" +
+                          quoted(log) + " 2>&1";
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  // Stop the server once the checkpoint lists the first finished view.
+  const fs::path cp = dir_ / "out_run" / "checkpoint.json";
+  bool one = false;
+  int status = 0;
+  for (int i = 0; i < 30000 && !one; ++i) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) break;  // ended on its own: fails below
+    if (fs::exists(cp)) {
+      std::FILE* f = std::fopen(cp.c_str(), "rb");
+      std::string text;
+      char buf[4096];
+      std::size_t n = 0;
+      while (f != nullptr && (n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
+      if (f != nullptr) std::fclose(f);
+      one = text.find("\"next_order\": 1") != std::string::npos;
+    }
+    if (!one) ::usleep(10000);
+  }
+  ASSERT_TRUE(one) << "the run never checkpointed its first view";
+  first.stop(SIGKILL);
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 1);
+  std::string text;
+  {
+    std::FILE* f = std::fopen(log.c_str(), "rb");
+    char buf[4096];
+    std::size_t n = 0;
+    while (f != nullptr && (n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
+    if (f != nullptr) std::fclose(f);
+  }
+  EXPECT_NE(text.find(first.endpoint()), std::string::npos) << text;
+  EXPECT_FALSE(fs::exists(out));
+  int folders = 0;
+  for (const auto& e : fs::directory_iterator(dir_ / "out_run")) {
+    if (fs::exists(e.path() / "refined.png")) ++folders;
+  }
+  EXPECT_GE(folders, 1);
+
+  ServeProcess second("");
+  ASSERT_GT(second.port(), 0) << second.log();
+  const CliRun r = testing_cli::run_cli("refine " + quoted(spot) + " -o " + quoted(out) + args +
+                                        " --endpoint " + second.endpoint() + " --resume");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_EQ(second.stop(SIGTERM), 0) << second.log();
 }
 
 TEST_F(ServeCli, RefusesBadOptions) {

@@ -11,3 +11,7 @@ e3d_add_test(test_refine
 e3d_add_test(test_resume
   SOURCES resume_test.cpp
   LIBS elevate3d_pipeline elevate3d_eval elevate3d_io elevate3d_render)
+# `elevate3d benchmark` as a library: variants, assets, aggregation, a tiny run and its rerun.
+e3d_add_test(test_benchmark
+  SOURCES benchmark_test.cpp
+  LIBS elevate3d_pipeline elevate3d_eval elevate3d_io)

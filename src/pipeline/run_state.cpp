@@ -156,27 +156,38 @@ int get_int(const nlohmann::json& j, const char* key, const std::string& what) {
 
 }  // namespace
 
-std::string mesh_fingerprint(const Mesh& mesh) {
-  Fnv1a h;
-  h.vec(mesh.positions);
-  h.vec(mesh.faces);
-  h.vec(mesh.uvs);
-  h.vec(mesh.uv_faces);
-  h.vec(mesh.normals);
-  h.vec(mesh.normal_faces);
-  h.vec(mesh.colors);
-  h.vec(mesh.face_materials);
+namespace {
+
+// The mesh's lossless record, also what its fingerprint hashes (one list of its buffers).
+std::vector<char> raw_mesh_bytes(const Mesh& mesh) {
+  Writer w;
+  w.raw(kMeshMagic, sizeof kMeshMagic);
+  w.vec(mesh.positions);
+  w.vec(mesh.faces);
+  w.vec(mesh.uvs);
+  w.vec(mesh.uv_faces);
+  w.vec(mesh.normals);
+  w.vec(mesh.normal_faces);
+  w.vec(mesh.colors);
+  w.vec(mesh.face_materials);
+  w.pod(static_cast<std::uint64_t>(mesh.materials.size()));
   for (const Material& m : mesh.materials) {
-    h.bytes(m.base_color_factor.data(), 4 * sizeof(float));
-    const int wraps[2] = {static_cast<int>(m.wrap_u), static_cast<int>(m.wrap_v)};
-    h.bytes(wraps, sizeof wraps);
-    if (m.base_color_texture) {
-      const Image& t = *m.base_color_texture;
-      const int dims[3] = {t.height(), t.width(), t.channels()};
-      h.bytes(dims, sizeof dims);
-      h.bytes(t.data().data(), t.data().size() * sizeof(float));
-    }
+    w.str(m.name);
+    w.raw(m.base_color_factor.data(), 4 * sizeof(float));
+    w.str(m.texture_name);
+    w.pod(static_cast<std::int32_t>(m.wrap_u));
+    w.pod(static_cast<std::int32_t>(m.wrap_v));
+    w.image(m.base_color_texture ? *m.base_color_texture : Image());
   }
+  return w.bytes();
+}
+
+}  // namespace
+
+std::string mesh_fingerprint(const Mesh& mesh) {
+  const std::vector<char> bytes = raw_mesh_bytes(mesh);
+  Fnv1a h;
+  h.bytes(bytes.data(), bytes.size());
   return h.hex();
 }
 
@@ -288,26 +299,7 @@ Image read_raw_image(const fs::path& path) {
 }
 
 void write_raw_mesh(const fs::path& path, const Mesh& mesh) {
-  Writer w;
-  w.raw(kMeshMagic, sizeof kMeshMagic);
-  w.vec(mesh.positions);
-  w.vec(mesh.faces);
-  w.vec(mesh.uvs);
-  w.vec(mesh.uv_faces);
-  w.vec(mesh.normals);
-  w.vec(mesh.normal_faces);
-  w.vec(mesh.colors);
-  w.vec(mesh.face_materials);
-  w.pod(static_cast<std::uint64_t>(mesh.materials.size()));
-  for (const Material& m : mesh.materials) {
-    w.str(m.name);
-    w.raw(m.base_color_factor.data(), 4 * sizeof(float));
-    w.str(m.texture_name);
-    w.pod(static_cast<std::int32_t>(m.wrap_u));
-    w.pod(static_cast<std::int32_t>(m.wrap_v));
-    w.image(m.base_color_texture ? *m.base_color_texture : Image());
-  }
-  write_file_atomically(path, w.bytes());
+  write_file_atomically(path, raw_mesh_bytes(mesh));
 }
 
 Mesh read_raw_mesh(const fs::path& path) {

@@ -12,6 +12,7 @@
 #include "core/primitives.hpp"
 #include "io/mesh_io.hpp"
 #include "run_cli.hpp"
+#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -25,11 +26,7 @@ const std::string kSpot = std::string(E3D_EXAMPLES_DIR) + "/spot/spot.obj";
 const std::string kSmall = " --views 4 --resolution 128 --samples 20000";
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("e3d_eval_cli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return testing_fixture::fresh_dir("e3d_eval_cli", name);
 }
 
 TEST(EvalCli, SpotAgainstItsDegradedCopyWritesTheReport) {

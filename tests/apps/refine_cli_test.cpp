@@ -16,6 +16,7 @@
 
 #include "io/mesh_io.hpp"
 #include "run_cli.hpp"
+#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -31,11 +32,7 @@ const std::string kSmall =
     " --export-faces 2000 --set export.resolution=256 --set sampler.steps=6";
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("e3d_refine_cli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return testing_fixture::fresh_dir("e3d_refine_cli", name);
 }
 
 TEST(RefineCli, OneViewRunWritesModelAndRunDirectory) {

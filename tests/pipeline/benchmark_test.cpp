@@ -18,6 +18,7 @@
 #include "core/error.hpp"
 #include "eval/degrade.hpp"
 #include "io/mesh_io.hpp"
+#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -28,11 +29,7 @@ const fs::path kBox = fs::path(E3D_TEST_DATA_DIR) / "BoxTextured" / "BoxTextured
 const fs::path kSpot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("e3d_benchmark_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
+  return testing_fixture::fresh_dir("e3d_benchmark", name);
 }
 
 void touch(const fs::path& p) {

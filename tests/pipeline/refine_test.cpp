@@ -18,6 +18,7 @@
 #include "eval/image_metrics.hpp"
 #include "io/mesh_io.hpp"
 #include "render/gbuffer.hpp"
+#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -25,10 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("e3d_refine_" + name + "_" +
-                                                  std::to_string(::getpid()));
-  fs::remove_all(d);
-  return d;
+  return testing_fixture::fresh_dir("e3d_refine", name, false);
 }
 
 bool all_finite(const Image& im) {

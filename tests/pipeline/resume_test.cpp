@@ -16,6 +16,7 @@
 #include "io/mesh_io.hpp"
 #include "pipeline/refine.hpp"
 #include "pipeline/run_state.hpp"
+#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -25,10 +26,7 @@ namespace fs = std::filesystem;
 const fs::path kSpot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("e3d_resume_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  return d;
+  return testing_fixture::fresh_dir("e3d_resume", name, false);
 }
 
 // The resume case: 128 px views, at most 4 of them, with a small fusion and export.

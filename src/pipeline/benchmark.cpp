@@ -19,6 +19,7 @@
 #include "core/atomic_write.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
+#include "pipeline/benchmark_detail.hpp"
 #include "pipeline/refine.hpp"
 
 namespace e3d {
@@ -27,6 +28,9 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using nlohmann::json;
+using benchmark_detail::lookup;
+using benchmark_detail::metrics_json;
+using benchmark_detail::number_or_null;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr const char* kLq = "LQ";
@@ -54,9 +58,7 @@ std::string valid_variants_text() {
   return s + " (sdedit-S takes any strength S in (0, 1])";
 }
 
-// JSON cannot hold NaN or infinity; the tables write them as null and read null back as NaN.
-json number_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-
+// The inverse of benchmark_detail::number_or_null: null (or any non-number) reads as NaN.
 double number_or_nan(const json& j) { return j.is_number() ? j.get<double>() : kNaN; }
 
 void write_text(const fs::path& path, const std::string& text) {
@@ -91,12 +93,6 @@ std::map<std::string, double> metrics_map(const ModelMetrics& m) {
           {"normal_angle_deg", m.normal_angle_deg},
           {"box_iou", m.box_iou},
           {"seconds", m.seconds}};
-}
-
-json metrics_json(const std::map<std::string, double>& m) {
-  json j = json::object();
-  for (const auto& [k, v] : m) j[k] = number_or_null(v);
-  return j;
 }
 
 std::map<std::string, double> metrics_from_json(const json& j) {
@@ -523,105 +519,6 @@ std::string short_number(double v) {
   return buf;
 }
 
-std::string format_number(double v, const BenchmarkColumn& c) {
-  if (!std::isfinite(v)) return "–";
-  char buf[64];
-  if (c.scientific) {
-    std::snprintf(buf, sizeof buf, "%.2e", v);
-  } else {
-    std::snprintf(buf, sizeof buf, "%.*f", c.decimals, v);
-  }
-  return buf;
-}
-
-std::string format_cell(double mean, double sd, const BenchmarkColumn& c) {
-  if (!std::isfinite(mean)) return "–";
-  std::string s = format_number(mean, c);
-  if (std::isfinite(sd)) s += " ± " + format_number(sd, c);
-  return s;
-}
-
-double lookup(const std::map<std::string, double>& m, const std::string& key) {
-  const auto it = m.find(key);
-  return it == m.end() ? kNaN : it->second;
-}
-
-// `leading`: the label columns before the metrics, e.g. {"Asset", "Model"}.
-std::string table_header(const std::vector<std::string>& leading) {
-  std::string h = "|";
-  std::string rule = "|";
-  for (const std::string& l : leading) {
-    h += " " + l + " |";
-    rule += "---|";
-  }
-  for (const BenchmarkColumn& c : benchmark_metric_columns()) {
-    h += " " + c.label + " |";
-    rule += "---:|";
-  }
-  return h + "\n" + rule + "\n";
-}
-
-std::string group_line() {
-  std::string s = "Column groups: ";
-  std::string last;
-  for (const BenchmarkColumn& c : benchmark_metric_columns()) {
-    if (c.group == last) continue;
-    if (!last.empty()) s += " | ";
-    s += c.group + ": ";
-    bool first = true;
-    for (const BenchmarkColumn& d : benchmark_metric_columns()) {
-      if (d.group != c.group) continue;
-      s += (first ? "" : ", ") + d.label;
-      first = false;
-    }
-    last = c.group;
-  }
-  return s + ".\n";
-}
-
-json result_json(const BenchmarkResult& r) {
-  json j;
-  j["assets"] = json::array();
-  for (const BenchmarkAsset& a : r.assets) {
-    j["assets"].push_back({{"name", a.name}, {"path", a.path.string()}});
-  }
-  j["variants"] = json::array();
-  for (const BenchmarkVariant& v : r.variants) {
-    j["variants"].push_back({{"name", v.name}, {"overrides", v.overrides}});
-  }
-  j["models"] = r.models;
-  j["settings"] = r.settings;
-  j["columns"] = json::array();
-  for (const BenchmarkColumn& c : benchmark_metric_columns()) {
-    j["columns"].push_back({{"key", c.key}, {"label", c.label}, {"group", c.group}});
-  }
-  j["summary"] = json::array();
-  for (const BenchmarkAggregate& a : r.summary) {
-    j["summary"].push_back({{"model", a.model},
-                            {"count", a.count},
-                            {"mean", metrics_json(a.mean)},
-                            {"std", metrics_json(a.stddev)}});
-  }
-  j["rows"] = json::array();
-  for (const BenchmarkRow& row : r.rows) {
-    j["rows"].push_back(
-        {{"asset", row.asset}, {"model", row.model}, {"metrics", metrics_json(row.metrics)}});
-  }
-  j["failures"] = json::array();
-  for (const BenchmarkFailure& f : r.failures) {
-    j["failures"].push_back(
-        {{"asset", f.asset}, {"model", f.model}, {"stage", f.stage}, {"message", f.message}});
-  }
-  j["work"] = {{"degraded", r.work.degraded},   {"degrade_skipped", r.work.degrade_skipped},
-               {"refined", r.work.refined},     {"refine_skipped", r.work.refine_skipped},
-               {"evaluated", r.work.evaluated}, {"evaluate_skipped", r.work.evaluate_skipped}};
-  j["warnings"] = r.warnings;
-  j["not_run"] = r.not_run;
-  j["seconds_total"] = r.seconds_total;
-  j["seconds_refine"] = number_or_null(r.seconds_refine);
-  return j;
-}
-
 }  // namespace
 
 const std::vector<std::string>& default_variant_names() {
@@ -750,114 +647,6 @@ std::vector<BenchmarkAsset> find_benchmark_assets(const fs::path& dir, const fs:
     assets.push_back({name, p});
   }
   return assets;
-}
-
-const std::vector<BenchmarkColumn>& benchmark_metric_columns() {
-  static const std::vector<BenchmarkColumn> columns{
-      {"psnr", "PSNR ↑", "Full-reference", 2, false},
-      {"ssim", "SSIM ↑", "Full-reference", 4, false},
-      {"brisque", "BRISQUE ↓", "No-reference", 2, false},
-      {"rapsd_gap", "RAPSD gap ↓", "No-reference", 3, false},
-      {"chamfer_l2", "Chamfer-L2 ↓", "Geometry", 0, true},
-      {"normal_consistency", "NC ↑", "Geometry", 4, false},
-      {"fscore", "F-score ↑", "Geometry", 4, false},
-      {"normal_angle_deg", "Normal angle (°) ↓", "Geometry", 2, false},
-      {"seconds", "Refine (s)", "Time", 1, false},
-  };
-  return columns;
-}
-
-std::vector<BenchmarkAggregate> aggregate_rows(const std::vector<BenchmarkRow>& rows,
-                                               const std::vector<std::string>& models) {
-  std::vector<BenchmarkAggregate> out;
-  for (const std::string& model : models) {
-    BenchmarkAggregate a;
-    a.model = model;
-    std::map<std::string, std::vector<double>> values;
-    for (const BenchmarkRow& row : rows) {
-      if (row.model != model) continue;
-      ++a.count;
-      for (const auto& [k, v] : row.metrics) {
-        if (std::isfinite(v)) values[k].push_back(v);
-      }
-    }
-    for (const auto& [k, vs] : values) {
-      double sum = 0.0;
-      for (const double v : vs) sum += v;
-      const double mean = sum / static_cast<double>(vs.size());
-      double ss = 0.0;
-      for (const double v : vs) ss += (v - mean) * (v - mean);
-      a.mean[k] = mean;
-      a.stddev[k] = vs.size() < 2 ? kNaN : std::sqrt(ss / static_cast<double>(vs.size() - 1));
-    }
-    out.push_back(std::move(a));
-  }
-  return out;
-}
-
-std::string benchmark_markdown(const BenchmarkResult& r) {
-  std::ostringstream md;
-  md << "# elevate3d benchmark\n\n";
-  md << r.assets.size() << " asset(s): ";
-  for (std::size_t i = 0; i < r.assets.size(); ++i) md << (i ? ", " : "") << r.assets[i].name;
-  md << ".\n\n";
-  if (!r.settings.empty()) {
-    md << "Settings:";
-    for (const auto& [k, v] : r.settings) md << " " << k << " = " << v << ";";
-    md << "\n\n";
-  }
-  md << "## Mean ± std over assets\n\n";
-  md << "Sample standard deviation over the assets on which a model succeeded (n); a single asset "
-        "gives the mean alone. HQ is the reference (its BRISQUE only).\n"
-     << group_line() << "\n";
-  md << table_header({"Model", "n"});
-  for (const BenchmarkAggregate& a : r.summary) {
-    md << "| " << a.model << " | " << a.count;
-    for (const BenchmarkColumn& c : benchmark_metric_columns()) {
-      md << " | " << format_cell(lookup(a.mean, c.key), lookup(a.stddev, c.key), c);
-    }
-    md << " |\n";
-  }
-  md << "\n## Per asset\n\n" << table_header({"Asset", "Model"});
-  for (const BenchmarkRow& row : r.rows) {
-    md << "| " << row.asset << " | " << row.model;
-    for (const BenchmarkColumn& c : benchmark_metric_columns()) {
-      md << " | " << format_number(lookup(row.metrics, c.key), c);
-    }
-    md << " |\n";
-  }
-  md << "\n## Work\n\n";
-  char buf[256];
-  std::snprintf(buf, sizeof buf,
-                "Degraded %d (skipped %d), refined %d (skipped %d), evaluated %d (skipped %d): "
-                "outputs that existed were reused.\n\n",
-                r.work.degraded, r.work.degrade_skipped, r.work.refined, r.work.refine_skipped,
-                r.work.evaluated, r.work.evaluate_skipped);
-  md << buf;
-  std::snprintf(buf, sizeof buf,
-                "Total time of this run: %.1f s; refine time summed over the rows: %.1f s.\n",
-                r.seconds_total, r.seconds_refine);
-  md << buf;
-  if (!r.not_run.empty()) {
-    md << "\nNot refined (refining was off for this run), left out of the tables:";
-    for (const std::string& n : r.not_run) md << " " << n << ";";
-    md << "\n";
-  }
-  if (!r.warnings.empty()) {
-    md << "\n## Warnings\n\n";
-    for (const std::string& w : r.warnings) md << "- " << w << "\n";
-  }
-  md << "\n## Failures\n\n";
-  if (r.failures.empty()) md << "None.\n";
-  for (const BenchmarkFailure& f : r.failures) {
-    md << "- " << f.asset << (f.model.empty() ? "" : " / " + f.model) << " (" << f.stage
-       << "): " << f.message << "\n";
-  }
-  return md.str();
-}
-
-std::string benchmark_json(const BenchmarkResult& result) {
-  return result_json(result).dump(2) + "\n";
 }
 
 void write_benchmark_tables(const BenchmarkResult& result, const fs::path& out_dir) {

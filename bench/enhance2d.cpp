@@ -6,6 +6,8 @@
 //
 // Usage: bench_enhance2d FOLDER [--size 512] [--count N] [--seeds 0[,1,...]]
 //                               [--images astronaut,chelsea,...] [--no-sweep] [--save DIR]
+//                               [--aggregation average|tent|centre] [--stride S]   (patch prior options;
+//                               default builtin_patch_defaults())
 // FOLDER: photographs (PNG/JPEG), e.g. the output of bench/fetch-skimage-photos. Files are taken
 // in name order (only the stems listed by --images, when given); images smaller than the crop in
 // either dimension are skipped.
@@ -69,13 +71,15 @@ struct Args {
   std::vector<std::string> images;
   bool sweep = true;
   fs::path save;
+  e3d::PatchPriorOptions patch = e3d::builtin_patch_defaults();
 };
 
 [[noreturn]] void usage(const std::string& why) {
   std::fprintf(stderr,
                "bench_enhance2d: %s\n"
                "usage: bench_enhance2d FOLDER [--size 512] [--count N] [--seeds 0,1,...]\n"
-               "                       [--images stem1,stem2,...] [--no-sweep] [--save DIR]\n",
+               "                       [--images stem1,stem2,...] [--no-sweep] [--save DIR]\n"
+               "                       [--aggregation average|tent|centre] [--stride S]\n",
                why.c_str());
   std::exit(2);
 }
@@ -134,6 +138,18 @@ Args parse_args(int argc, char** argv) {
       a.sweep = false;
     } else if (arg == "--save") {
       a.save = value();
+    } else if (arg == "--aggregation") {
+      const std::string v = value();
+      if (v != "average" && v != "tent" && v != "centre") {
+        usage("--aggregation must be average, tent or centre");
+      }
+      a.patch.aggregation = v == "centre" ? e3d::PatchAggregation::centre
+                            : v == "tent" ? e3d::PatchAggregation::tent
+                                          : e3d::PatchAggregation::average;
+    } else if (arg == "--stride") {
+      const long long v = parse_int(value(), "--stride");
+      if (v < 1 || v > 7) usage("--stride must be in [1, 7]");
+      a.patch.stride = static_cast<int>(v);
     } else if (arg == "-h" || arg == "--help") {
       usage("help");
     } else if (!arg.empty() && arg[0] == '-') {
@@ -321,6 +337,7 @@ int run(const Args& args) {
     const auto t_backend = std::chrono::steady_clock::now();
     e3d::BackendConfig config;
     config.self_exemplar_source = lq;  // as `elevate3d enhance` does with its input
+    config.patch = args.patch;
     const e3d::Backend backend = e3d::make_backend("builtin", config);
     const double backend_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_backend).count();

@@ -49,6 +49,10 @@ sampler:
   blend_until_step: backend  # int or backend: last masked-blend step (authors: 25)
   time_shift: backend  # bool or backend: FLUX's resolution-dependent time shift (builtin: off)
 
+builtin:
+  patch_aggregation: tent  # average|tent|centre: patch posterior to pixel: trapezoid mean of the covering patches, tent-weighted centres, or the centred patch's pixel (models/patch_prior.hpp)
+  patch_stride: 3  # int: average and tent aggregation: patch positions on a grid of this stride (tent: ≤ 4)
+
 normals:
   relief_strength: 4  # float: luminance relief: pixels of height per unit of luma
   relief_sigma_fine: 0.8  # float: luminance relief: band-pass lower scale (pixels)

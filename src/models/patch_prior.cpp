@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <cstddef>
 #include <limits>
 #include <random>
@@ -63,6 +64,8 @@ void check_options(const PatchPriorOptions& o) {
   require(o.patch_size >= 1, "patch_size must be ≥ 1");
   require(o.max_patches >= 1, "max_patches must be ≥ 1");
   require(o.stride >= 1, "stride must be ≥ 1");
+  require(o.aggregation != PatchAggregation::tent || 2 * o.stride - 1 <= o.patch_size,
+          "tent aggregation needs 2·stride − 1 ≤ patch size");
   require(o.pca_dims >= 1 && o.clusters >= 1 && o.probes >= 1 && o.neighbours >= 1 &&
               o.kmeans_iterations >= 0,
           "fast-search options (pca_dims, clusters, probes, neighbours) must be ≥ 1");
@@ -86,7 +89,27 @@ std::vector<double> stride_window(int p, int s) {
   return win;
 }
 
-// Positions along one axis for average aggregation: 0, s, 2s, … and always the last, n − p.
+// Tent aggregation weight of a patch's pixel k ∈ [0, p) along one axis for positions on a stride-s
+// grid: max(0, s − |k − c|) with c = p / 2, a triangle of half-width s on the patch centre
+// (s = 3, p = 7: 0 1 2 3 2 1 0). Its copies shifted by multiples of s sum to s at every pixel
+// (linear interpolation between the centres of neighbouring grid patches), as long as the
+// triangle fits in the patch (2s − 1 ≤ p, checked with the options). The first position of an
+// axis (first) keeps the full weight s on its pixels k ≤ c, the last (last) on its pixels k ≥ c,
+// so that the border pixels no patch centre reaches read the nearest patch off-centre, as the
+// centre aggregation does; the sum is then still s everywhere on a regular grid.
+std::vector<double> tent_window(int p, int s, bool first, bool last) {
+  std::vector<double> win(static_cast<std::size_t>(p), 0.0);
+  const int c = p / 2;
+  for (int k = 0; k < p; ++k) {
+    double v = std::max(0, s - std::abs(k - c));
+    if ((first && k <= c) || (last && k >= c)) v = s;
+    win[static_cast<std::size_t>(k)] = v;
+  }
+  return win;
+}
+
+// Positions along one axis for average and tent aggregation: 0, s, 2s, … and always the last,
+// n − p.
 std::vector<int> grid_positions(int n, int p, int stride) {
   std::vector<int> pos;
   for (int q = 0; q <= n - p; q += stride) pos.push_back(q);
@@ -442,11 +465,23 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
     return x0;
   }
 
-  // Weighted average over every grid position covering the pixel. Posterior means are computed
+  // Weighted mean (average or tent weights) over every grid position covering the pixel.
+  // Posterior means are computed
   // in parallel per chunk of position rows, then added serially, so the sum order is fixed.
   const std::vector<int> ys = grid_positions(h, p, options_.stride);
   const std::vector<int> xs = grid_positions(w, p, options_.stride);
-  const std::vector<double> win = stride_window(p, options_.stride);
+  // Per-axis weights of each grid position (the tent's first and last positions differ).
+  const auto axis_windows = [&](const std::vector<int>& qs) {
+    std::vector<std::vector<double>> out;
+    for (std::size_t i = 0; i < qs.size(); ++i) {
+      out.push_back(options_.aggregation == PatchAggregation::tent
+                        ? tent_window(p, options_.stride, i == 0, i + 1 == qs.size())
+                        : stride_window(p, options_.stride));
+    }
+    return out;
+  };
+  const std::vector<std::vector<double>> wins_y = axis_windows(ys);
+  const std::vector<std::vector<double>> wins_x = axis_windows(xs);
   std::vector<double> acc(x0.size(), 0.0);
   std::vector<double> hits(static_cast<std::size_t>(h) * static_cast<std::size_t>(w), 0.0);
   constexpr std::size_t kChunkRows = 8;
@@ -460,6 +495,8 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
     posterior(pos, means);
     for (std::size_t r = 0; r < pos.size(); ++r) {
       const auto [qy, qx] = pos[r];
+      const std::vector<double>& win_y = wins_y[i0 + r / xs.size()];
+      const std::vector<double>& win_x = wins_x[r % xs.size()];
       const float* mp = means.row(static_cast<Eigen::Index>(r)).data();
       for (int dy = 0; dy < p; ++dy) {
         double* dst =
@@ -467,12 +504,13 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
                           static_cast<std::size_t>(qx)) *
                              static_cast<std::size_t>(c);
         const float* src = mp + dy * row;
-        const double wy = win[static_cast<std::size_t>(dy)];
+        const double wy = win_y[static_cast<std::size_t>(dy)];
         double* hit = hits.data() +
                       static_cast<std::size_t>(qy + dy) * static_cast<std::size_t>(w) +
                       static_cast<std::size_t>(qx);
         for (int dx = 0; dx < p; ++dx) {
-          const double wgt = wy * win[static_cast<std::size_t>(dx)];
+          const double wgt = wy * win_x[static_cast<std::size_t>(dx)];
+          if (wgt == 0.0) continue;
           for (int k = 0; k < c; ++k) dst[dx * c + k] += wgt * src[dx * c + k];
           hit[dx] += wgt;
         }

@@ -28,7 +28,16 @@
 //            builtin defaults at N = 10: the 9 grid phases' means spread by 0.0022 and the mean
 //            |Laplacian| was 0.0077; trapezoid: 0.0010 and 0.0039), spurious power near ⅓
 //            cycle per pixel that lowered the RAPSD gap without adding detail.
-//            Denoising RMSE of the two is within 5% (64² procedural texture, exact search:
+//   tent     the weighted mean over the covering grid positions with the triangle window
+//            max(0, s − |k − p/2|) per axis (s = 3, p = 7: 0 1 2 3 2 1 0; needs 2s − 1 ≤ p), which
+//            also sums to the same weight at every pixel: each pixel blends the centre pixels of
+//            the (up to 2 per axis) nearest grid patches, linearly in its distance to their
+//            centres; the first and last positions of an axis keep the full weight toward the
+//            border. Stride 1 gives exactly the centre aggregation. The trapezoid's mean over
+//            every covering patch averages neighbours retrieved for shifted windows, which are not
+//            aligned, and blurs; the tent keeps most of the centre aggregation's sharpness at the
+//            stride's cost (bench/RESULTS.md "enhance2d", aggregation).
+//            Denoising RMSE of centre and average is within 5% (64² procedural texture, exact search:
 //            σ = 0.2: 0.167 both; σ = 0.5: centre 0.231, average 0.243), and stride 2 changes
 //            it by < 1%; average is the default for its smoother look (not yet benchmarked).
 // Velocity: v = (x_t − x̂0) / σ (VelocityModel's convention, x̂0 = x_t − σ v).
@@ -73,7 +82,7 @@
 
 namespace e3d {
 
-enum class PatchAggregation { centre, average };
+enum class PatchAggregation { centre, average, tent };
 enum class PatchSearch { exact, fast };
 
 struct PatchPriorOptions {
@@ -84,7 +93,7 @@ struct PatchPriorOptions {
   int max_patches = 16000;
   bool flips = true;       // add the 8 flips/rotations (dihedral group) of every exemplar
   std::uint64_t seed = 0;  // for the subset and the k-means initialisation
-  // Average aggregation only: patch positions on a grid of this stride (plus the last row and
+  // Average and tent aggregation: patch positions on a grid of this stride (plus the last row and
   // column, so every pixel is covered). 1 = every position; 2 costs a quarter.
   int stride = 1;
   // Fast search.
@@ -99,7 +108,7 @@ class PatchPriorVelocity final : public VelocityModel {
  public:
   // Throws InputError when there are no exemplars, their channel counts differ, none has a patch
   // (all smaller than p), or an option is out of range (p < 1, max_patches < 1, stride < 1,
-  // fast options < 1).
+  // fast options < 1, tent with 2·stride − 1 > p).
   PatchPriorVelocity(std::span<const Latent> exemplars, PatchPriorOptions options = {});
   ~PatchPriorVelocity() override;
   PatchPriorVelocity(const PatchPriorVelocity&) = delete;

@@ -81,6 +81,7 @@ Backend make_remote(const BackendConfig& config) {
 
 PatchPriorOptions builtin_patch_defaults() {
   PatchPriorOptions o;
+  o.aggregation = PatchAggregation::tent;
   o.stride = 3;
   return o;
 }

@@ -39,11 +39,14 @@
 
 namespace e3d {
 
-// The built-in backend's patch options: PatchPriorOptions' defaults (p = 7, average aggregation,
-// fast search, N ≤ 16000, flips) with stride 3: a 1024×512 `enhance` run takes 20.7 s for its 15
-// steps on an idle 2-core machine (1.4 s per step; stride 2: 49 s), and on bench/enhance2d stride 3
-// kept fidelity (PSNR 22.31 vs 22.32 dB, low-pass PSNR 41.5 vs 41.3) with no loss of detail
-// (BRISQUE 48.6 vs 55.6, RAPSD gap 3.57 vs 4.21; bench/RESULTS.md).
+// The built-in backend's patch options: PatchPriorOptions' defaults (p = 7, fast search,
+// N ≤ 16000, flips) with the tent aggregation at stride 3. Stride 3: a 1024×512 `enhance` run
+// takes 20.7 s for its 15 steps on an idle 2-core machine (1.4 s per step; stride 2: 49 s). Tent
+// rather than the trapezoid average, on bench/enhance2d (256², 4 photos, HFS, bench/RESULTS.md):
+// PSNR 22.35 vs 22.36 dB at the same cost, BRISQUE 49.9 vs 55.6, RAPSD gap 4.05 vs 4.83 — the
+// average blends every covering patch's posterior, retrieved for shifted windows, and blurs.
+// Stride 2 (tent) gets 46.8 / 3.11 at twice the cost, the centre aggregation 37.9 / 1.80 at ~9×;
+// both are one config key away (builtin.patch_aggregation, builtin.patch_stride).
 [[nodiscard]] PatchPriorOptions builtin_patch_defaults();
 
 // The built-in backend's sampler defaults, from the issue-3 prototype (a local prior cannot carry

@@ -296,6 +296,15 @@ std::vector<Entry> make_entries() {
       [](const std::string& v) { return parse_bool("sampler.time_shift", v); },
       [](bool v) { return std::string(v ? "true" : "false"); },
       "FLUX's resolution-dependent time shift (builtin: off)"));
+  // ---- builtin (the built-in backend's patch prior; models/patch_prior.hpp, registry.hpp)
+  t.push_back(choice_entry(
+      "builtin.patch_aggregation", [](Config& c) -> auto& { return c.builtin.patch_aggregation; },
+      {"average", "tent", "centre"},
+      "patch posterior to pixel: trapezoid mean of the covering patches, tent-weighted centres, "
+      "or the centred patch's pixel (models/patch_prior.hpp)"));
+  t.push_back(int_entry("builtin.patch_stride",
+                        [](Config& c) -> auto& { return c.builtin.patch_stride; }, 1, 7,
+                        "average and tent aggregation: patch positions on a grid of this stride (tent: ≤ 4)"));
   // ---- normals (built-in luminance-relief predictor)
   t.push_back(float_entry("normals.relief_strength",
                           [](Config& c) -> auto& { return c.normals.relief_strength; }, 0.0, 1e4,

@@ -71,6 +71,10 @@ struct RefineConfig {
     std::optional<int> blend_until_step;
     std::optional<bool> time_shift;
   } sampler;
+  struct Builtin {  // the built-in backend's patch prior (models/patch_prior.hpp, registry.hpp)
+    std::string patch_aggregation = "tent";  // average | tent | centre
+    int patch_stride = 3;                       // average and tent aggregation
+  } builtin;
   struct Normals {
     double relief_strength = 4.0;
     double relief_sigma_fine = 0.8;

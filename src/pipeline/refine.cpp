@@ -143,6 +143,16 @@ PlannerOptions planner_options(const RefineConfig& c) {
   return o;
 }
 
+// The built-in prior's patch options: registry.hpp's defaults with the config's builtin.* keys.
+PatchPriorOptions patch_options(const RefineConfig& c) {
+  PatchPriorOptions o = builtin_patch_defaults();
+  o.aggregation = c.builtin.patch_aggregation == "centre" ? PatchAggregation::centre
+                  : c.builtin.patch_aggregation == "tent" ? PatchAggregation::tent
+                                                          : PatchAggregation::average;
+  o.stride = c.builtin.patch_stride;
+  return o;
+}
+
 SamplerOptions sampler_options(const RefineConfig& c, const Backend& backend, RefineType type,
                                std::uint64_t seed) {
   SamplerOptions o = backend.defaults;
@@ -485,6 +495,7 @@ void refine_texture(Loop& loop, ViewWork& w, int order) {
   if (!config.run.geometry_only) {
     BackendConfig bc;
     bc.self_exemplar_source = w.render_rgb;
+    bc.patch = patch_options(config);
     bc.remote = remote_options(config);
     Backend backend = make_backend(config.run.backend, bc);
     if (config.run.backend != "builtin") w.served_normals = std::move(backend.normals);

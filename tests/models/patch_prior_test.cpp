@@ -251,9 +251,19 @@ std::vector<int> stride_grid(int n, int p, int s) {
   return q;
 }
 
+// The tent weight of patch offset k ∈ [0, p) at stride s, from the header's definition: the
+// triangle max(0, s − |k − p/2|), held at s toward the border on an axis's first and last position.
+double tent(int k, int p, int s, bool first, bool last) {
+  const int c = p / 2;
+  if ((first && k <= c) || (last && k >= c)) return s;
+  return std::max(0, s - std::abs(k - c));
+}
+
+enum class Weights { plain, trapezoid, tent };
+
 // x̂0 of an h×w input whose every grid position has the same posterior mean patch m (p×p×C):
 // each pixel is the weighted mean of m at its offsets in the covering patches, computed directly.
-Latent mosaic_of(const Latent& m, int h, int w, int s, bool trapezoid_weights) {
+Latent mosaic_of(const Latent& m, int h, int w, int s, Weights weights) {
   const int p = m.height();
   const int c = m.channels();
   const std::vector<int> ys = stride_grid(h, p, s);
@@ -268,7 +278,13 @@ Latent mosaic_of(const Latent& m, int h, int w, int s, bool trapezoid_weights) {
           const int dy = y - qy;
           const int dx = x - qx;
           if (dy < 0 || dy >= p || dx < 0 || dx >= p) continue;
-          const double wgt = trapezoid_weights ? trapezoid(dy, p, s) * trapezoid(dx, p, s) : 1.0;
+          double wgt = 1.0;
+          if (weights == Weights::trapezoid) wgt = trapezoid(dy, p, s) * trapezoid(dx, p, s);
+          if (weights == Weights::tent) {
+            wgt = tent(dy, p, s, qy == ys.front(), qy == ys.back()) *
+                  tent(dx, p, s, qx == xs.front(), qx == xs.back());
+          }
+          if (wgt == 0.0) continue;
           for (int k = 0; k < c; ++k) sum[static_cast<std::size_t>(k)] += wgt * m.at(dy, dx, k);
           total += wgt;
         }
@@ -317,13 +333,57 @@ TEST(PatchPrior, StrideAverageIsTheTrapezoidMeanOfThePosteriorPatch) {
     o.stride = s;
     const PatchPriorVelocity prior(exemplars, o);
     const Latent got = prior.x0_estimate(Latent(h, w, 3, 0.1f), sigma);
-    const Latent want = mosaic_of(m, h, w, s, true);
+    const Latent want = mosaic_of(m, h, w, s, Weights::trapezoid);
     EXPECT_LT(max_abs_diff(got, want), 1e-5);
     if (s == 2 || s == 3 || s == 4) {
       // The plain mean of the same patches is measurably different (what the test tells apart).
-      EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, false), want), 1e-3);
+      EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, Weights::plain), want), 1e-3);
     }
   }
+}
+
+// The same construction for the tent aggregation: each pixel blends the posterior patch at the
+// offsets of the nearest grid centres, held at full weight toward the borders.
+TEST(PatchPrior, TentIsTheTentMeanOfThePosteriorPatch) {
+  const std::vector<Latent> exemplars = {random_texture(12, 12, 3, 21u)};
+  PatchPriorOptions o;
+  o.flips = false;
+  o.search = PatchSearch::exact;
+  o.aggregation = PatchAggregation::tent;
+  const int p = o.patch_size;
+  const double sigma = 0.6;
+  const Latent m = PatchPriorVelocity(exemplars, o).x0_estimate(Latent(p, p, 3, 0.1f), sigma);
+  const int h = 23;
+  const int w = 26;
+  for (const int s : {1, 2, 3, 4}) {
+    SCOPED_TRACE(::testing::Message() << "stride " << s);
+    o.stride = s;
+    const PatchPriorVelocity prior(exemplars, o);
+    const Latent got = prior.x0_estimate(Latent(h, w, 3, 0.1f), sigma);
+    const Latent want = mosaic_of(m, h, w, s, Weights::tent);
+    EXPECT_LT(max_abs_diff(got, want), 1e-5);
+    if (s == 2 || s == 3) {  // at s = 4 (= (p + 1)/2) both are 1 2 3 4 3 2 1
+      EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, Weights::trapezoid), want), 1e-3);
+    }
+  }
+}
+
+// At stride 1 the tent is 1 on the centre offset only (and toward the borders on the first and
+// last positions): exactly the centre aggregation, on any input.
+TEST(PatchPrior, TentAtStrideOneIsTheCentreAggregation) {
+  const std::vector<Latent> exemplars = {random_texture(20, 20, 3, 5u)};
+  PatchPriorOptions o;
+  o.search = PatchSearch::exact;
+  o.aggregation = PatchAggregation::centre;
+  const Latent x = random_texture(19, 22, 3, 9u);
+  const Latent centre = PatchPriorVelocity(exemplars, o).x0_estimate(x, 0.3);
+  o.aggregation = PatchAggregation::tent;
+  o.stride = 1;
+  const Latent tent1 = PatchPriorVelocity(exemplars, o).x0_estimate(x, 0.3);
+  EXPECT_LT(max_abs_diff(tent1, centre), 1e-6);
+  // The premise: the trapezoid mean of the same posteriors is another image.
+  o.aggregation = PatchAggregation::average;
+  EXPECT_GT(max_abs_diff(PatchPriorVelocity(exemplars, o).x0_estimate(x, 0.3), centre), 1e-2);
 }
 
 // Mean |discrete Laplacian| (4-neighbour) per grid phase (y mod s, x mod s) over the interior, a
@@ -411,6 +471,12 @@ TEST(PatchPrior, RejectsBadInput) {
   bad.patch_size = 0;
   const std::vector<Latent> ok = {random_texture(10, 10, 3, 1u)};
   EXPECT_THROW(PatchPriorVelocity(ok, bad), InputError);
+  PatchPriorOptions wide_tent;  // the triangle of half-width 5 does not fit a 7×7 patch
+  wide_tent.aggregation = PatchAggregation::tent;
+  wide_tent.stride = 5;
+  EXPECT_THROW(PatchPriorVelocity(ok, wide_tent), InputError);
+  wide_tent.stride = 4;
+  EXPECT_NO_THROW(PatchPriorVelocity(ok, wide_tent));
   const PatchPriorVelocity prior(ok, {});
   EXPECT_THROW((void)prior.velocity(Latent(10, 10, 1), 0.5, {}), InputError);
   EXPECT_THROW((void)prior.velocity(Latent(5, 10, 3), 0.5, {}), InputError);

@@ -6,8 +6,8 @@
 //
 // Usage: bench_enhance2d FOLDER [--size 512] [--count N] [--seeds 0[,1,...]]
 //                               [--images astronaut,chelsea,...] [--no-sweep] [--save DIR]
-//                               [--aggregation average|tent|centre] [--stride S]   (patch prior options;
-//                               default builtin_patch_defaults())
+//                               [--aggregation average|tent|centre] [--stride S]
+//                               (patch prior options; default builtin_patch_defaults())
 // FOLDER: photographs (PNG/JPEG), e.g. the output of bench/fetch-skimage-photos. Files are taken
 // in name order (only the stems listed by --images, when given); images smaller than the crop in
 // either dimension are skipped.

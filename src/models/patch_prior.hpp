@@ -37,9 +37,10 @@
 //            every covering patch averages neighbours retrieved for shifted windows, which are not
 //            aligned, and blurs; the tent keeps most of the centre aggregation's sharpness at the
 //            stride's cost (bench/RESULTS.md "enhance2d", aggregation).
-//            Denoising RMSE of centre and average is within 5% (64² procedural texture, exact search:
-//            σ = 0.2: 0.167 both; σ = 0.5: centre 0.231, average 0.243), and stride 2 changes
-//            it by < 1%; average is the default for its smoother look (not yet benchmarked).
+//            Denoising RMSE of centre and average is within 5% (64² procedural texture, exact
+//            search: σ = 0.2: 0.167 both; σ = 0.5: centre 0.231, average 0.243), and stride 2
+//            changes it by < 1%. PatchPriorOptions{} keeps average; the built-in backend uses
+//            tent at stride 3 (models/registry.hpp, benchmarked there).
 // Velocity: v = (x_t − x̂0) / σ (VelocityModel's convention, x̂0 = x_t − σ v).
 //
 // Global case. With p equal to the latent size (and exemplars of that size, no flips) there is one

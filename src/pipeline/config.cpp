@@ -304,7 +304,8 @@ std::vector<Entry> make_entries() {
       "or the centred patch's pixel (models/patch_prior.hpp)"));
   t.push_back(int_entry("builtin.patch_stride",
                         [](Config& c) -> auto& { return c.builtin.patch_stride; }, 1, 7,
-                        "average and tent aggregation: patch positions on a grid of this stride (tent: ≤ 4)"));
+                        "average and tent aggregation: patch positions on a grid of this "
+                        "stride (tent: ≤ 4)"));
   // ---- normals (built-in luminance-relief predictor)
   t.push_back(float_entry("normals.relief_strength",
                           [](Config& c) -> auto& { return c.normals.relief_strength; }, 0.0, 1e4,

@@ -106,7 +106,7 @@ TEST(Refine, EndToEndOnSpotWritesEveryStage) {
   fs::remove_all(dir);
 }
 
-// ---- The issue's sharpness criterion (issue 6), not met: see the numbers below.
+// ---- The issue's sharpness criterion (issue 6), met at the default fusion settings.
 
 // The paper's degradation protocol (section 5.2; eval/degrade.hpp defaults): 20% of the faces,
 // textures blurred with σ = 8 texels.
@@ -130,27 +130,29 @@ Image render_over_white(const Mesh& unit_mesh, const Camera& cam) {
   return out;
 }
 
-// The refined model's renders should have a smaller RAPSD high-band gap to the original's than
-// the degraded input's, summed over the refined views. They do not, because no stage adds the
-// missing detail. Per view (yaw 0 / 90 / 180, 256 px, over white, one camera), measured with a
-// copy of the loop that probes every stage:
-//   degraded input                                 1.09 / 1.32 / 1.63   sum 4.03
-//   render of the current model (sampler input)    1.09 / 1.37 / 1.77
-//   sampler output (cut out)                       1.11 / 2.02 / 2.31   — never below its input
-//   projection onto the fused mesh, that view      0.95 / 1.63 / 1.80
-//   final GLB (4,000 faces, 1024² bake)            1.18 / 2.36 / 1.86   sum 5.40
-// The built-in patch prior sharpens long blurred edges (a σ = 2 px disk: gap 8.4 → 4.2) but not
-// the blurred blobs that carry spot's texture detail (eyes, nostrils, patches: σ = 8 texels is
-// 2–3 px here, features smaller than its 7×7 patches can match against sharper self-exemplars).
-// The 3D path itself keeps sharp images nearly sharp: with the original's renders put in place of
-// the sampler output the same run ends at 0.31 / 0.78 / 0.83 (sum 1.92, below the degraded
-// input's 4.06). So this criterion needs a prior that knows sharp textures (a served backend).
-// Run with --gtest_also_run_disabled_tests.
-TEST(Refine, DISABLED_RefinedIsSharperThanTheDegradedInput) {
+// The issue's sharpness criterion: the refined model's renders have a smaller RAPSD high-band gap
+// to the original's than the degraded input's, summed over the refined views (yaw 0 / 90 / 180,
+// 256 px, over white, one camera fitted to the degraded input). The views are small (256 px, 10
+// steps, 20 candidates, a small export) but the fusion runs at its defaults (1M points, octree
+// depth 9): at the depth 7 of small_config() Poisson rounds off the silhouette (ears, horns, tail,
+// hooves), whose edges carry much of a 256-px render's high band, and the gap ends above the
+// input's whatever the texture does. Measured (2026-12-12, built-in backend):
+//   degraded input                                    1.09 / 1.32 / 1.63   sum 4.03
+//   refined, fusion depth 9 (this test)               1.01 / 0.71 / 1.40   sum 3.12
+//   the same with fusion depth 7, 60k points          1.14 / 2.16 / 1.76   sum 5.05
+// Where the gain comes from, from a copy of this run through the CLI with `elevate3d render`
+// cameras (sums over the three views; degraded 3.98 there): the geometry-only ablation alone ends
+// at 3.78 (the fused surface's silhouette is closer to the original's than the decimated one's),
+// the old trapezoid aggregation of the patch prior at 3.51, the tent aggregation (the built-in
+// default) at 3.31. Inside the body, away from the silhouette, texture-only and full runs are both
+// sharper than the degraded input. About 75 s on 2 cores, most of it one-thread Poisson.
+TEST(Refine, RefinedIsSharperThanTheDegradedInput) {
   const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
   const Mesh degraded = paper_degraded_copy(original);
   const fs::path dir = temp_dir("sharp");
-  const RefineResult r = refine_mesh(degraded, small_config(), dir);
+  RefineConfig config = small_config();
+  config.fusion = RefineConfig{}.fusion;
+  const RefineResult r = refine_mesh(degraded, config, dir);
   std::ifstream vj(dir / "views.json");
   const auto views = nlohmann::json::parse(vj);
   // All three in the normalized frame of the input, rendered with the planner's camera (fitted to

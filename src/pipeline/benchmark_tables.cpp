@@ -15,10 +15,10 @@
 namespace e3d {
 namespace {
 
-using nlohmann::json;
 using benchmark_detail::lookup;
 using benchmark_detail::metrics_json;
 using benchmark_detail::number_or_null;
+using nlohmann::json;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 

@@ -3,12 +3,9 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <cctype>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -200,129 +197,6 @@ constexpr const char* kRefinedRaw = "refined.rawimg";
 constexpr const char* kReferenceRaw = "reference.rawimg";
 constexpr const char* kPatchRaw = "patch.rawmesh";
 constexpr const char* kMeshRaw = "mesh.rawmesh";
-
-// run.json: what the run directory was made from.
-nlohmann::json run_json(const RefineOptions& options, const std::string& input_hash,
-                        const std::string& config_hash) {
-  return {{"format", 1},
-          {"input", {{"name", options.input_name}, {"hash", input_hash}}},
-          {"config_hash", config_hash}};
-}
-
-// A view folder's name starts with its two-digit (or longer) order and '_'.
-bool is_view_folder_name(const std::string& name) {
-  std::size_t digits = 0;
-  while (digits < name.size() && std::isdigit(static_cast<unsigned char>(name[digits]))) ++digits;
-  return digits >= 2 && digits < name.size() && name[digits] == '_';
-}
-
-// Removes what a stopped run left beyond its checkpoint: view folders it does not list (killed
-// between writing a folder and the checkpoint) and temporary files and folders of atomic writes.
-void discard_unlisted(const fs::path& run_dir, const RunCheckpoint& checkpoint) {
-  std::vector<std::string> listed;
-  for (const CheckpointView& v : checkpoint.views) listed.push_back(v.record.folder);
-  std::vector<fs::path> doomed;
-  for (const fs::directory_entry& e : fs::directory_iterator(run_dir)) {
-    const std::string name = e.path().filename().string();
-    const bool temporary =
-        name.size() > 1 && name[0] == '.' && name.find(".tmp-") != std::string::npos;
-    const bool unlisted = e.is_directory() && is_view_folder_name(name) &&
-                          std::find(listed.begin(), listed.end(), name) == listed.end();
-    if (temporary || unlisted) doomed.push_back(e.path());
-  }
-  for (const fs::path& p : doomed) {
-    spdlog::info("refine --resume: removing '{}', which the checkpoint does not list", p.string());
-    std::error_code ec;
-    fs::remove_all(p, ec);
-    if (ec) throw IoError("cannot remove '" + p.string() + "': " + ec.message());
-  }
-}
-
-// Checks that `run_dir` (which holds run.json) belongs to this input and config.
-void check_same_run(const fs::path& run_dir, const nlohmann::json& run, const RefineConfig& config,
-                    const RefineOptions& options, const std::string& input_hash) {
-  const std::string then_name = run.at("input").at("name").get<std::string>();
-  const std::string then_hash = run.at("input").at("hash").get<std::string>();
-  if (then_hash != input_hash) {
-    const std::string was = "the run directory '" + run_dir.string() + "' was made from '" +
-                            then_name + "' (hash " + then_hash + ")";
-    if (then_name == options.input_name) {
-      throw InputError("refine --resume: " + was + ", and that input has changed since (hash " +
-                       input_hash + " now); give a new run directory");
-    }
-    throw InputError("refine --resume: " + was + ", not '" + options.input_name + "' (hash " +
-                     input_hash + "); give that input or a new run directory");
-  }
-  if (run.at("config_hash").get<std::string>() == config_fingerprint(config)) return;
-  const RefineConfig stored = parse_config_yaml(read_file(run_dir / "config.yaml"));
-  std::string keys;
-  for (const std::string& k : differing_config_keys(stored, config)) {
-    keys += (keys.empty() ? "" : ", ") + k + " (" + config_value(stored, k) + " then, " +
-            config_value(config, k) + " now)";
-  }
-  throw InputError("refine --resume: the config differs from the one the run in '" +
-                   run_dir.string() + "' was started with" +
-                   (keys.empty() ? std::string() : ", in " + keys) +
-                   "; resume without config options to reuse its config.yaml, or give a new run "
-                   "directory");
-}
-
-// Prepares `run_dir` for a fresh run or a resume. Returns the checkpoint to resume from (none:
-// start with the first view).
-std::optional<RunCheckpoint> prepare_run_directory(const fs::path& run_dir,
-                                                   const RefineConfig& config,
-                                                   const RefineOptions& options,
-                                                   const std::string& input_hash) {
-  std::error_code ec;
-  const bool empty =
-      !fs::exists(run_dir, ec) || (fs::is_directory(run_dir, ec) && fs::is_empty(run_dir, ec));
-  const bool is_run = fs::is_regular_file(run_dir / "run.json", ec);
-  if (!empty && !options.resume) {
-    throw InputError("refine: the run directory '" + run_dir.string() +
-                     "' exists and is not empty; give a new one" +
-                     (is_run ? std::string(", or --resume to continue the run in it") : ""));
-  }
-  if (!empty && !is_run) {
-    throw InputError("refine --resume: '" + run_dir.string() +
-                     "' is not a run directory of elevate3d refine (it has no run.json); give the "
-                     "--run-dir of an earlier run, or a new one");
-  }
-  if (empty && options.resume) {
-    spdlog::warn("refine --resume: nothing to resume in '{}'; starting a new run there",
-                 run_dir.string());
-  }
-  if (empty) {
-    fs::create_directories(run_dir, ec);
-    if (ec)
-      throw IoError("cannot create the run directory '" + run_dir.string() + "': " + ec.message());
-  }
-  check_writable_directory(run_dir, "the run directory");
-  if (empty) {
-    write_text(run_dir / "config.yaml", config_to_yaml(config));
-    write_json(run_dir / "run.json", run_json(options, input_hash, config_fingerprint(config)));
-    return std::nullopt;
-  }
-  nlohmann::json run;
-  try {
-    run = nlohmann::json::parse(read_file(run_dir / "run.json"));
-    check_same_run(run_dir, run, config, options, input_hash);
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError("refine --resume: '" + (run_dir / "run.json").string() + "' is damaged (" +
-                     e.what() + "); give a new run directory");
-  }
-  const fs::path cp = run_dir / "checkpoint.json";
-  RunCheckpoint checkpoint;  // no checkpoint yet: stopped before the first view finished
-  if (fs::exists(cp, ec)) {
-    try {
-      checkpoint = checkpoint_from_json(nlohmann::json::parse(read_file(cp)), cp.string());
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError("refine --resume: '" + cp.string() + "' is damaged (" + e.what() +
-                       "); give a new run directory");
-    }
-  }
-  discard_unlisted(run_dir, checkpoint);
-  return checkpoint;
-}
 
 // ---- The loop's state.
 

@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -98,5 +99,17 @@ struct RunCheckpoint {
 [[nodiscard]] nlohmann::json checkpoint_to_json(const RunCheckpoint& checkpoint);
 // Throws InputError naming `what` (the file) for a malformed checkpoint.
 [[nodiscard]] RunCheckpoint checkpoint_from_json(const nlohmann::json& j, const std::string& what);
+
+// Prepares `run_dir` for refine_mesh. A missing or empty directory is created and gets config.yaml
+// and run.json (a resume there warns and starts fresh): returns nullopt, start with the first view.
+// A directory with a run.json is resumed when options.resume is set: it must come from the same
+// input (mesh fingerprint `input_hash`) and config (else InputError naming the input, or every
+// differing key with its old and new value); view folders and temporary files the checkpoint does
+// not list are removed; returns its checkpoint (empty when none was written yet). InputError for a
+// non-empty directory without resume or without run.json, and for a damaged run.json or
+// checkpoint.json; IoError when it cannot be created or written.
+[[nodiscard]] std::optional<RunCheckpoint> prepare_run_directory(
+    const std::filesystem::path& run_dir, const RefineConfig& config, const RefineOptions& options,
+    const std::string& input_hash);
 
 }  // namespace e3d

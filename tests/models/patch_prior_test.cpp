@@ -307,9 +307,10 @@ double max_abs_diff(const Latent& a, const Latent& b) {
 
 // On a flat input every patch position sees the same x_t patch, so every position's posterior
 // mean is one patch M — which the global case (input exactly p×p, one position) returns as x̂0
-// itself. The average aggregation at any stride is then the weighted mean of M over the covering
-// offsets, computed here independently (borders and the extra last grid position included).
-TEST(PatchPrior, StrideAverageIsTheTrapezoidMeanOfThePosteriorPatch) {
+// itself. The average and tent aggregations at any stride are then weighted means of M over the
+// covering offsets, computed here independently (borders and the extra last grid position
+// included).
+TEST(PatchPrior, StrideMeansAreTheWeightedMeansOfThePosteriorPatch) {
   const std::vector<Latent> exemplars = {random_texture(12, 12, 3, 21u)};
   PatchPriorOptions o;
   o.flips = false;  // an asymmetric mean patch: the phases differ most
@@ -328,40 +329,30 @@ TEST(PatchPrior, StrideAverageIsTheTrapezoidMeanOfThePosteriorPatch) {
   ASSERT_GT(hi - lo, 0.1f);
   const int h = 23;
   const int w = 26;
-  for (const int s : {1, 2, 3, 4, 9}) {
-    SCOPED_TRACE(::testing::Message() << "stride " << s);
+  // x̂0 of the flat h×w input with `aggregation` at stride s, checked against the mosaic of M with
+  // `weights`; returns the mosaic.
+  const auto check = [&](PatchAggregation aggregation, Weights weights, int s) {
+    o.aggregation = aggregation;
     o.stride = s;
     const PatchPriorVelocity prior(exemplars, o);
     const Latent got = prior.x0_estimate(Latent(h, w, 3, 0.1f), sigma);
-    const Latent want = mosaic_of(m, h, w, s, Weights::trapezoid);
+    const Latent want = mosaic_of(m, h, w, s, weights);
     EXPECT_LT(max_abs_diff(got, want), 1e-5);
+    return want;
+  };
+  for (const int s : {1, 2, 3, 4, 9}) {
+    SCOPED_TRACE(::testing::Message() << "average, stride " << s);
+    const Latent want = check(PatchAggregation::average, Weights::trapezoid, s);
     if (s == 2 || s == 3 || s == 4) {
       // The plain mean of the same patches is measurably different (what the test tells apart).
       EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, Weights::plain), want), 1e-3);
     }
   }
-}
-
-// The same construction for the tent aggregation: each pixel blends the posterior patch at the
-// offsets of the nearest grid centres, held at full weight toward the borders.
-TEST(PatchPrior, TentIsTheTentMeanOfThePosteriorPatch) {
-  const std::vector<Latent> exemplars = {random_texture(12, 12, 3, 21u)};
-  PatchPriorOptions o;
-  o.flips = false;
-  o.search = PatchSearch::exact;
-  o.aggregation = PatchAggregation::tent;
-  const int p = o.patch_size;
-  const double sigma = 0.6;
-  const Latent m = PatchPriorVelocity(exemplars, o).x0_estimate(Latent(p, p, 3, 0.1f), sigma);
-  const int h = 23;
-  const int w = 26;
+  // The tent: each pixel blends M at the offsets of the nearest grid centres, held at full weight
+  // toward the borders.
   for (const int s : {1, 2, 3, 4}) {
-    SCOPED_TRACE(::testing::Message() << "stride " << s);
-    o.stride = s;
-    const PatchPriorVelocity prior(exemplars, o);
-    const Latent got = prior.x0_estimate(Latent(h, w, 3, 0.1f), sigma);
-    const Latent want = mosaic_of(m, h, w, s, Weights::tent);
-    EXPECT_LT(max_abs_diff(got, want), 1e-5);
+    SCOPED_TRACE(::testing::Message() << "tent, stride " << s);
+    const Latent want = check(PatchAggregation::tent, Weights::tent, s);
     if (s == 2 || s == 3) {  // at s = 4 (= (p + 1)/2) both are 1 2 3 4 3 2 1
       EXPECT_GT(max_abs_diff(mosaic_of(m, h, w, s, Weights::trapezoid), want), 1e-3);
     }

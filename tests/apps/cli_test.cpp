@@ -27,7 +27,7 @@ CliRun run(const std::string& args, bool stdout_only = false) {
   return testing_cli::run_cli(args, stdout_only);
 }
 
-std::string q(const fs::path& p) { return testing_cli::quoted(p); }
+using testing_cli::q;
 
 class Cli : public ::testing::Test {
  protected:

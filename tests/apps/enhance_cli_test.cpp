@@ -21,7 +21,7 @@ using testing_cli::CliRun;
 
 CliRun run(const std::string& args) { return testing_cli::run_cli("enhance " + args); }
 
-std::string q(const fs::path& p) { return testing_cli::quoted(p); }
+using testing_cli::q;
 
 Image stripes(int h, int w, double phase) {
   Image im(h, w, 3);

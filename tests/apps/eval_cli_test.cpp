@@ -20,7 +20,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing_cli::run_cli;
 
-std::string q(const fs::path& p) { return testing_cli::quoted(p); }
+using testing_cli::q;
 
 const std::string kSpot = std::string(E3D_EXAMPLES_DIR) + "/spot/spot.obj";
 const std::string kSmall = " --views 4 --resolution 128 --samples 20000";

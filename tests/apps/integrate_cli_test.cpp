@@ -29,7 +29,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing_cli::CliRun;
 
-std::string q(const fs::path& p) { return testing_cli::quoted(p); }
+using testing_cli::q;
 
 CliRun run(const std::string& args) { return testing_cli::run_cli(args); }
 

@@ -24,7 +24,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing_cli::run_cli;
 
-std::string q(const fs::path& p) { return testing_cli::quoted(p); }
+using testing_cli::q;
 
 const std::string kSpot = std::string(E3D_EXAMPLES_DIR) + "/spot/spot.obj";
 const std::string kSmall =

@@ -35,4 +35,7 @@ inline CliRun run_cli(const std::string& args, bool stdout_only = false) {
 // Single-quotes a path for the shell.
 inline std::string quoted(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
 
+// The short name the CLI tests build their command lines with.
+inline std::string q(const std::filesystem::path& p) { return quoted(p); }
+
 }  // namespace e3d::testing_cli

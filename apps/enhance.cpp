@@ -1,5 +1,5 @@
 // `elevate3d enhance`: HFS-SDEdit (or SDEdit / NC-SDEdit) refinement of one 2D image with a model
-// backend: the built-in weight-free patch-prior model (models/registry.hpp), or models served over
+// backend: the built-in weight-free patch-prior model (backends/), or models served over
 // the Open Inference Protocol with --backend remote --endpoint URL (models/remote/).
 
 #include <algorithm>
@@ -17,11 +17,11 @@
 #include <spdlog/spdlog.h>
 
 #include "apps/commands.hpp"
+#include "backends/registry.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
 #include "diffusion/sampler.hpp"
 #include "diffusion/schedule.hpp"
-#include "models/registry.hpp"
 
 namespace e3d::cli {
 
@@ -110,7 +110,7 @@ void run_enhance(const EnhanceArgs& args) {
 
   BackendConfig config;
   if (!args.exemplars.empty()) config.exemplars = read_exemplar_folder(args.exemplars);
-  if (!args.no_self_exemplars) config.self_exemplar_source = image;
+  config.self_exemplars = !args.no_self_exemplars;
   config.working_downsample = args.downsample;
   config.remote.client.endpoint = args.endpoint;
   config.remote.client.call_timeout_s = args.timeout;
@@ -125,9 +125,12 @@ void run_enhance(const EnhanceArgs& args) {
   if (args.backend != "remote" && !args.endpoint.empty()) {
     throw InputError("--endpoint is for --backend remote (got --backend " + args.backend + ")");
   }
-  const Backend backend = make_backend(args.backend, config);
+  const std::unique_ptr<Backend> backend = make_backend(args.backend, config);
+  ViewContext view;
+  view.image = image;
+  const std::unique_ptr<VelocityModel> velocity = backend->velocity_for(view);
 
-  SamplerOptions options = backend.defaults;
+  SamplerOptions options = backend->sampler_defaults();
   options.method = method;
   options.seed = args.seed;
   if (args.steps) options.steps = *args.steps;
@@ -136,12 +139,9 @@ void run_enhance(const EnhanceArgs& args) {
   if (args.swap_until) {
     options.swap_until = *args.swap_until;
   } else {
-    // The built-in defaults swap the first 12 of the 15 executed steps (registry.hpp); keep
-    // that 80% share of the executed steps for any --steps and --strength.
-    const int start = start_index(options.steps, options.strength);
-    const int executed = options.steps - start;
-    const int swaps = static_cast<int>(std::lround(0.8 * executed));
-    options.swap_until = options.steps - (start + swaps);
+    // The built-in share of swapped steps (the first 80% of the executed ones) for any --steps
+    // and --strength.
+    options.swap_until = swap_until_for_share(options.steps, options.strength);
   }
 
   if (!args.save_steps.empty()) fs::create_directories(args.save_steps);
@@ -150,21 +150,20 @@ void run_enhance(const EnhanceArgs& args) {
                image.width(), image.height(), method_name(options.method), args.backend,
                args.endpoint.empty() ? "" : " at " + args.endpoint, start + 1, options.steps,
                options.steps);
-  const LatentCodec& codec = *backend.codec;
+  const LatentCodec& codec = backend->codec();
   const std::string save_dir = args.save_steps;
-  const SampleResult result =
-      sample(codec, *backend.velocity, input, options, [&](const StepInfo& s) {
-        const bool swapped =
-            options.method != SamplingMethod::sdedit && s.steps - s.step > options.swap_until;
-        spdlog::info("step {}/{}  sigma {:.3f} -> {:.3f}{}", s.step + 1, s.steps, s.sigma,
-                     s.sigma_next, swapped ? "  (swap)" : "");
-        if (!save_dir.empty()) {
-          char name[32];
-          std::snprintf(name, sizeof name, "x0_step%02d.png", s.step);
-          write_image(fs::path(save_dir) / name, codec.decode(s.x0_estimate));
-        }
-        return true;
-      });
+  const SampleResult result = sample(codec, *velocity, input, options, [&](const StepInfo& s) {
+    const bool swapped =
+        options.method != SamplingMethod::sdedit && s.steps - s.step > options.swap_until;
+    spdlog::info("step {}/{}  sigma {:.3f} -> {:.3f}{}", s.step + 1, s.steps, s.sigma, s.sigma_next,
+                 swapped ? "  (swap)" : "");
+    if (!save_dir.empty()) {
+      char name[32];
+      std::snprintf(name, sizeof name, "x0_step%02d.png", s.step);
+      write_image(fs::path(save_dir) / name, codec.decode(s.x0_estimate));
+    }
+    return true;
+  });
   write_image(args.output, result.image);
   spdlog::info("wrote {} ({} steps)", args.output, result.steps_run);
 }
@@ -197,7 +196,8 @@ Command add_enhance(CLI::App& app) {
   app.add_option("--save-steps", args->save_steps,
                  "Folder to write the model's x0 estimate of every step into");
   app.add_option("--backend", args->backend,
-                 "Model backend: builtin (in process) or remote (Open Inference Protocol server)")
+                 "Model backend: builtin (in process), remote (Open Inference Protocol server) "
+                 "or identity (returns the input: a check of the sampler and codec)")
       ->capture_default_str();
   app.add_option("--endpoint", args->endpoint,
                  "Remote backend server, e.g. http://127.0.0.1:8000 (elevate3d serve, the GPU "

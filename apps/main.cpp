@@ -63,6 +63,10 @@ int main(int argc, char** argv) {
       e3d::cli::add_benchmark);
   add("serve", "Serve the built-in models over the Open Inference Protocol (KServe v2 REST)",
       e3d::cli::add_serve);
+  add("doctor",
+      "Check a model server (GPU worker, serve, Triton) before a long job: contract, "
+      "calls, latency, normals frame",
+      e3d::cli::add_doctor);
 
   try {
     app.parse(argc, argv);

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
+#include "backends/registry.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
@@ -38,6 +39,7 @@ struct RefineArgs {
   std::optional<std::string> prompt;
   std::optional<std::string> backend;
   std::optional<std::string> endpoint;
+  std::optional<std::string> reference;
   std::optional<int> resolution;
   std::optional<std::string> device;
   std::optional<std::string> method;
@@ -53,8 +55,9 @@ struct RefineArgs {
 
   // Whether any option sets a config value (a resume without any reuses the stored config).
   [[nodiscard]] bool sets_config() const {
-    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || resolution || device ||
-           method || max_views || export_faces || texture_only || geometry_only || no_depth_prior;
+    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || reference ||
+           resolution || device || method || max_views || export_faces || texture_only ||
+           geometry_only || no_depth_prior;
   }
 };
 
@@ -244,6 +247,7 @@ RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) 
   if (args.prompt) config.run.prompt = *args.prompt;
   if (args.backend) set_config_value(config, "run.backend", *args.backend);
   if (args.endpoint) set_config_value(config, "run.endpoint", *args.endpoint);
+  if (args.reference) set_config_value(config, "run.reference", *args.reference);
   if (args.resolution) set_config_value(config, "run.resolution", std::to_string(*args.resolution));
   if (args.device) config.run.device = *args.device;
   if (args.method) set_config_value(config, "run.method", *args.method);
@@ -338,9 +342,13 @@ Command add_refine(CLI::App& app) {
       ->take_all();
   app.add_option("--seed", args->seed, "Seed of every random draw (run.seed)");
   app.add_option("--prompt", args->prompt, "Object description (run.prompt)");
-  app.add_option("--backend", args->backend, "Model backend (run.backend): builtin | remote");
+  app.add_option("--backend", args->backend,
+                 "Model backend (run.backend): " + backend_choices() +
+                     " (identity and reference measure the loop itself)");
   app.add_option("--endpoint", args->endpoint,
                  "Server of the remote backend, e.g. http://127.0.0.1:8000 (run.endpoint)");
+  app.add_option("--reference", args->reference,
+                 "The high-quality model the reference backend targets (run.reference)");
   app.add_option("--resolution", args->resolution,
                  "Pixels per view (run.resolution; builtin default 512, the paper 1024)");
   app.add_option("--device", args->device, "Reserved for served backends (run.device)");

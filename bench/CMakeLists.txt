@@ -40,4 +40,4 @@ target_compile_definitions(bench_refine PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOUR
 # and binary, and the protocol's share of a built-in sampler run.
 add_executable(bench_remote remote.cpp)
 target_link_libraries(bench_remote PRIVATE
-  elevate3d_options elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)
+  elevate3d_options elevate3d_serve elevate3d_backends PkgConfig::HTTPLIB Threads::Threads)

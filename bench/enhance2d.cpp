@@ -27,8 +27,8 @@
 // the swaps each row really gets.
 
 #include <algorithm>
-#include <chrono>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -36,6 +36,7 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -44,13 +45,13 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "backends/registry.hpp"
 #include "core/error.hpp"
 #include "core/image.hpp"
 #include "core/image_io.hpp"
 #include "diffusion/sampler.hpp"
 #include "diffusion/schedule.hpp"
 #include "eval/image_metrics.hpp"
-#include "models/registry.hpp"
 
 namespace {
 
@@ -239,9 +240,8 @@ std::vector<Row> make_rows(bool sweep) {
   Row lq;
   lq.name = "LQ (×8 down + bicubic up)";
   rows.push_back(lq);
-  auto add = [&](std::string name, SamplingMethod m, double strength,
-                 std::optional<int> swap_until, std::optional<double> sigma,
-                 std::optional<int> paper_t_stop) {
+  auto add = [&](std::string name, SamplingMethod m, double strength, std::optional<int> swap_until,
+                 std::optional<double> sigma, std::optional<int> paper_t_stop) {
     SamplerOptions o = base;
     o.method = m;
     o.strength = strength;
@@ -309,9 +309,8 @@ int run(const Args& args) {
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(args.folder)) {
     if (!e.is_regular_file() || !is_photo(e.path())) continue;
-    if (!args.images.empty() &&
-        std::find(args.images.begin(), args.images.end(), e.path().stem().string()) ==
-            args.images.end()) {
+    if (!args.images.empty() && std::find(args.images.begin(), args.images.end(),
+                                          e.path().stem().string()) == args.images.end()) {
       continue;
     }
     files.push_back(e.path());
@@ -336,9 +335,11 @@ int run(const Args& args) {
 
     const auto t_backend = std::chrono::steady_clock::now();
     e3d::BackendConfig config;
-    config.self_exemplar_source = lq;  // as `elevate3d enhance` does with its input
-    config.patch = args.patch;
-    const e3d::Backend backend = e3d::make_backend("builtin", config);
+    config.patch = args.patch;  // self-exemplars of lq, as `elevate3d enhance` does
+    const std::unique_ptr<e3d::Backend> backend = e3d::make_backend("builtin", config);
+    e3d::ViewContext view;
+    view.image = lq;
+    const std::unique_ptr<e3d::VelocityModel> velocity = backend->velocity_for(view);
     const double backend_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_backend).count();
     std::fprintf(stderr, "%s: %d² crop, builtin backend built in %.2f s\n", stem.c_str(), args.size,
@@ -358,7 +359,7 @@ int run(const Args& args) {
           SamplerOptions o = *row.options;
           o.seed = seed;
           const auto t0 = std::chrono::steady_clock::now();
-          const e3d::SampleResult res = e3d::sample(*backend.codec, *backend.velocity, input, o);
+          const e3d::SampleResult res = e3d::sample(backend->codec(), *velocity, input, o);
           seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           out = clamp01(res.image);
         }
@@ -386,8 +387,8 @@ int run(const Args& args) {
         if (!args.save.empty() && !row.sharp) {
           std::string name = stem + "_" + row.name;
           if (row.paper_t_stop) {
-            name += "_s" + fmt(row.options->filter_sigma, 0) + "_t" +
-                    std::to_string(*row.paper_t_stop);
+            name +=
+                "_s" + fmt(row.options->filter_sigma, 0) + "_t" + std::to_string(*row.paper_t_stop);
           }
           name += "_seed" + std::to_string(seed) + ".png";
           e3d::write_image(args.save / file_stem_safe(name), out);

@@ -1,8 +1,10 @@
 // Round-trip overhead of the Open Inference Protocol over loopback (issue 8):
-//  1. one flux_velocity-sized call — hidden_states 1×4096×64, encoder_hidden_states 1×512×4096,
-//     pooled 1×768, ids, timestep, guidance in; velocity 1×4096×64 out — against a stand-in
-//     server that decodes the request and answers a velocity of the right shape (no model), in
-//     JSON and in the binary tensor extension: what the protocol costs per sampler step;
+//  1. one flux_velocity-sized call at 1024² — hidden_states 1×4096×128 (the latent with its depth
+//     control), the prompt either as encoder_hidden_states 1×512×4096 + pooled 1×768 + txt_ids
+//     (before issue 14) or as a prompt_id (after: the worker keeps the embeddings), img_ids,
+//     timestep, guidance in; velocity 1×4096×64 out — against a stand-in server that decodes the
+//     request and answers a velocity of the right shape (no model), in JSON and in the binary
+//     tensor extension: what the protocol costs per sampler step;
 //  2. the share of a built-in sampler run spent in the protocol: sample() with the in-process
 //     builtin backend vs the remote backend against `elevate3d serve`'s server in this process.
 //
@@ -17,10 +19,13 @@
 #include <thread>
 #include <vector>
 
+// Eigen (through backends/) before cpp-httplib, whose OpenSSL headers break Eigen's templates
+// when they come first.
+#include "backends/registry.hpp"
+
 #include <httplib.h>
 
 #include "diffusion/sampler.hpp"
-#include "models/registry.hpp"
 #include "models/remote/client.hpp"
 #include "models/remote/contract.hpp"
 #include "models/remote/protocol.hpp"
@@ -59,8 +64,13 @@ struct StandIn {
       oip::InferResponse out;
       out.model_name = "flux_velocity";
       std::vector<float> v = oip::to_float(*hs);
-      for (float& x : v) x = -x;
-      out.outputs.push_back(oip::fp32_tensor("velocity", hs->shape, v));
+      const std::int64_t tokens = hs->shape[1];
+      const std::int64_t k = hs->shape[2];
+      std::vector<float> half(static_cast<std::size_t>(tokens) * 64);
+      for (std::int64_t t = 0; t < tokens; ++t) {
+        for (int c = 0; c < 64; ++c) half[t * 64 + c] = -v[t * k + c];
+      }
+      out.outputs.push_back(oip::fp32_tensor("velocity", {1, tokens, 64}, half));
       const bool b = oip::wants_binary(r, "velocity");
       const oip::WireMessage w = oip::encode_response(out, std::span<const bool>(&b, 1));
       if (w.json_size)
@@ -85,52 +95,63 @@ void flux_sized(int reps) {
   StandIn server;
   const float sigma = 0.7f;
   const float guidance = 10.0f;
-  oip::InferRequest r;
-  r.inputs.push_back(oip::fp32_tensor("hidden_states", {1, 4096, 64}, values(4096 * 64, 0.f)));
-  r.inputs.push_back(oip::fp32_tensor("timestep", {1}, std::span<const float>(&sigma, 1)));
-  r.inputs.push_back(oip::fp32_tensor("guidance", {1}, std::span<const float>(&guidance, 1)));
-  r.inputs.push_back(
+  oip::InferRequest base;
+  base.inputs.push_back(oip::fp32_tensor("hidden_states", {1, 4096, 128}, values(4096 * 128, 0.f)));
+  base.inputs.push_back(oip::fp32_tensor("timestep", {1}, std::span<const float>(&sigma, 1)));
+  base.inputs.push_back(oip::fp32_tensor("guidance", {1}, std::span<const float>(&guidance, 1)));
+  base.inputs.push_back(oip::fp32_tensor("img_ids", {4096, 3}, image_ids(128, 128)));
+  base.outputs.push_back({"velocity", false});
+  oip::InferRequest inline_text = base;
+  inline_text.inputs.push_back(
       oip::fp32_tensor("encoder_hidden_states", {1, 512, 4096}, values(512 * 4096, 1.f)));
-  r.inputs.push_back(oip::fp32_tensor("pooled_projections", {1, 768}, values(768, 2.f)));
-  r.inputs.push_back(oip::fp32_tensor("img_ids", {4096, 3}, image_ids(128, 128)));
-  r.inputs.push_back(oip::fp32_tensor("txt_ids", {512, 3}, text_ids(512)));
-  r.outputs.push_back({"velocity", false});
-  std::printf("## flux_velocity-sized call over loopback (stand-in server, %d reps, median)\n\n",
-              reps);
-  std::printf("| encoding | request MB | response MB | round trip s | encode s | decode s |\n");
-  std::printf("|---|---|---|---|---|---|\n");
-  for (bool binary : {true, false}) {
-    RemoteClientOptions o;
-    o.endpoint = "http://127.0.0.1:" + std::to_string(server.port);
-    o.binary = binary;
-    const OipClient client(o);
-    oip::InferRequest req = r;
-    if (binary) {
-      req.binary_output = true;
-      req.outputs[0].binary = true;
+  inline_text.inputs.push_back(oip::fp32_tensor("pooled_projections", {1, 768}, values(768, 2.f)));
+  inline_text.inputs.push_back(oip::fp32_tensor("txt_ids", {512, 3}, text_ids(512)));
+  oip::InferRequest by_id = base;
+  by_id.inputs.push_back(oip::bytes_tensor(
+      "prompt_id", {"5d41402abc4b2a76b9719d911017c592ae9e1e4f5d6e8a1b2c3d4e5f60718293"}));
+  std::printf(
+      "## flux_velocity-sized call at 1024² over loopback (stand-in server, %d reps, "
+      "median)\n\n",
+      reps);
+  std::printf(
+      "| encoding | prompt | request MB | response MB | round trip s | encode s | decode s |\n");
+  std::printf("|---|---|---|---|---|---|---|\n");
+  for (const bool binary : {true, false}) {
+    for (const bool id : {false, true}) {
+      const oip::InferRequest& r = id ? by_id : inline_text;
+      RemoteClientOptions o;
+      o.endpoint = "http://127.0.0.1:" + std::to_string(server.port);
+      o.binary = binary;
+      const OipClient client(o);
+      oip::InferRequest req = r;
+      if (binary) {
+        req.binary_output = true;
+        req.outputs[0].binary = true;
+      }
+      std::vector<double> trip, enc, dec;
+      std::size_t req_bytes = 0;
+      std::size_t res_bytes = 0;
+      for (int i = 0; i < reps; ++i) {
+        auto t0 = Clock::now();
+        const oip::WireMessage w = oip::encode_request(req, binary);
+        enc.push_back(seconds_since(t0));
+        req_bytes = w.body.size();
+        t0 = Clock::now();
+        const oip::InferResponse out = client.infer("flux_velocity", r);
+        trip.push_back(seconds_since(t0));
+        // The client's own response decode, timed separately on a re-encoded copy.
+        const bool b = binary;
+        const oip::WireMessage back = oip::encode_response(out, std::span<const bool>(&b, 1));
+        res_bytes = back.body.size();
+        t0 = Clock::now();
+        (void)oip::decode_response(back.body, back.json_size);
+        dec.push_back(seconds_since(t0));
+      }
+      std::printf("| %s | %s | %.2f | %.2f | %.3f | %.3f | %.3f |\n", binary ? "binary" : "JSON",
+                  id ? "prompt id (after)" : "embeddings (before)",
+                  static_cast<double>(req_bytes) / 1e6, static_cast<double>(res_bytes) / 1e6,
+                  median(trip), median(enc), median(dec));
     }
-    std::vector<double> trip, enc, dec;
-    std::size_t req_bytes = 0;
-    std::size_t res_bytes = 0;
-    for (int i = 0; i < reps; ++i) {
-      auto t0 = Clock::now();
-      const oip::WireMessage w = oip::encode_request(req, binary);
-      enc.push_back(seconds_since(t0));
-      req_bytes = w.body.size();
-      t0 = Clock::now();
-      const oip::InferResponse out = client.infer("flux_velocity", r);
-      trip.push_back(seconds_since(t0));
-      // The client's own response decode, timed separately on a re-encoded copy.
-      const bool b = binary;
-      const oip::WireMessage back = oip::encode_response(out, std::span<const bool>(&b, 1));
-      res_bytes = back.body.size();
-      t0 = Clock::now();
-      (void)oip::decode_response(back.body, back.json_size);
-      dec.push_back(seconds_since(t0));
-    }
-    std::printf("| %s | %.1f | %.1f | %.3f | %.3f | %.3f |\n", binary ? "binary" : "JSON",
-                static_cast<double>(req_bytes) / 1e6, static_cast<double>(res_bytes) / 1e6,
-                median(trip), median(enc), median(dec));
   }
   std::printf(
       "\nround trip: client encode + HTTP + server decode/encode + client decode;\n"
@@ -164,21 +185,23 @@ void builtin_share(int size, int steps) {
               2 * size, size, steps);
   std::printf("| encoding | in-process s | remote s | protocol share |\n|---|---|---|---|\n");
   BackendConfig lc;
-  lc.self_exemplar_source = im;
+  ViewContext view;
+  view.image = im;
+  view.reference = in.reference;
   auto t0 = Clock::now();
-  const Backend local = make_backend("builtin", lc);
-  SamplerOptions o = local.defaults;
+  const std::unique_ptr<Backend> local = make_backend("builtin", lc);
+  SamplerOptions o = local->sampler_defaults();
   o.steps = steps;
   o.strength = 1.0;  // every step runs
-  (void)sample(*local.codec, *local.velocity, in, o);
+  (void)sample(local->codec(), *local->velocity_for(view), in, o);
   const double tl = seconds_since(t0);
   for (bool binary : {true, false}) {
     BackendConfig rc = lc;
     rc.remote.client.endpoint = "http://127.0.0.1:" + std::to_string(port);
     rc.remote.client.binary = binary;
     t0 = Clock::now();
-    const Backend remote = make_backend("remote", rc);
-    (void)sample(*remote.codec, *remote.velocity, in, o);
+    const std::unique_ptr<Backend> remote = make_backend("remote", rc);
+    (void)sample(remote->codec(), *remote->velocity_for(view), in, o);
     const double tr = seconds_since(t0);
     std::printf("| %s | %.2f | %.2f | %.1f%% |\n", binary ? "binary" : "JSON", tl, tr,
                 100.0 * (tr - tl) / tr);

@@ -2,8 +2,9 @@
 # sources. Override on the command line with --set section.key=value.
 
 run:
-  backend: builtin  # builtin|remote: model backend (DESIGN.md section 8): builtin needs no weights; remote calls an Open Inference Protocol server at run.endpoint
+  backend: builtin  # builtin|remote|identity|reference: model backend (DESIGN.md section 8): builtin needs no weights; remote calls an Open Inference Protocol server at run.endpoint; identity (the models say "no change") and reference (the target is run.reference's render) measure the loop (issue 15)
   endpoint: ""  # string: remote backend: server URL, e.g. http://127.0.0.1:8000 (elevate3d serve, deploy/flux-worker, Triton)
+  reference: ""  # string: reference backend: the high-quality model whose renders and normals are the target, placed in the input's frame
   seed: 0  # int: seed of every random draw (DESIGN.md section 2, randomness)
   prompt: ""  # string: object description appended to the fixed prompt (DESIGN.md 5)
   resolution: 512  # int: pixels per view; the paper uses 1024, builtin defaults to 512

@@ -6,8 +6,10 @@ the protocol: encoding, HTTP, decoding, on both ends (this Python client include
 
   python3 bench_protocol.py [--tokens 4096] [--repeats 5] [--text 512x4096]
 
-The default is the issue's case: a 1x4096x64 latent (1024x1024 image; 128 values per token with
-the depth control), FLUX's text embeddings 512x4096 and pooled 768.
+The default is the issue's case: a 1x4096x128 latent with its depth control (1024x1024 image),
+FLUX's text embeddings 512x4096 and pooled 768, sent with every call ("embeddings", the protocol
+before issue 14) or named by the prompt id flux_text_encode returned ("prompt id": the worker
+keeps the embeddings).
 """
 
 import argparse
@@ -16,6 +18,7 @@ import json
 import os
 import re
 import statistics
+import struct
 import subprocess
 import sys
 import time
@@ -26,7 +29,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def body_json(inputs):
-    req = {"inputs": [{"name": n, "datatype": "FP32", "shape": list(a.shape),
+    req = {"inputs": [{"name": n, "datatype": "BYTES", "shape": [1], "data": [a]}
+                      if isinstance(a, str) else
+                      {"name": n, "datatype": "FP32", "shape": list(a.shape),
                        "data": a.reshape(-1).tolist()} for n, a in inputs.items()]}
     return json.dumps(req).encode(), {"Content-Type": "application/json"}
 
@@ -34,9 +39,14 @@ def body_json(inputs):
 def body_binary(inputs):
     entries, chunks = [], []
     for name, arr in inputs.items():
-        raw = np.ascontiguousarray(arr, dtype="<f4").tobytes()
-        entries.append({"name": name, "datatype": "FP32", "shape": list(arr.shape),
-                        "parameters": {"binary_data_size": len(raw)}})
+        if isinstance(arr, str):
+            raw = struct.pack("<I", len(arr)) + arr.encode()
+            entries.append({"name": name, "datatype": "BYTES", "shape": [1],
+                            "parameters": {"binary_data_size": len(raw)}})
+        else:
+            raw = np.ascontiguousarray(arr, dtype="<f4").tobytes()
+            entries.append({"name": name, "datatype": "FP32", "shape": list(arr.shape),
+                            "parameters": {"binary_data_size": len(raw)}})
         chunks.append(raw)
     header = json.dumps({"inputs": entries, "parameters": {"binary_data_output": True}}).encode()
     return header + b"".join(chunks), {"Inference-Header-Content-Length": str(len(header))}
@@ -67,15 +77,30 @@ def main():
         n = args.tokens
         side = int(round(n ** 0.5))
         ids = np.array([[0, i // side, i % side] for i in range(n)], np.float32)
-        inputs = {"hidden_states": rng.normal(size=(1, n, 128)).astype(np.float32),
-                  "timestep": np.array([0.5], np.float32),
-                  "guidance": np.array([10.0], np.float32),
-                  "encoder_hidden_states": rng.normal(size=(1, length, width)).astype(np.float32),
-                  "pooled_projections": rng.normal(size=(1, 768)).astype(np.float32),
-                  "img_ids": ids, "txt_ids": np.zeros((length, 3), np.float32)}
+        base = {"hidden_states": rng.normal(size=(1, n, 128)).astype(np.float32),
+                "timestep": np.array([0.5], np.float32),
+                "guidance": np.array([10.0], np.float32), "img_ids": ids}
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=600)
+        # The prompt as the worker's text model encodes it: its embeddings for the "before" rows,
+        # its id for the "after" rows.
+        body, headers = body_json({"prompt": "A cow. Orthographic camera."})
+        conn.request("POST", "/v2/models/flux_text_encode/infer", body, headers)
+        text = json.loads(conn.getresponse().read())["outputs"]
+        out = {o["name"]: o for o in text}
+        embeddings = dict(base)
+        embeddings["encoder_hidden_states"] = np.array(
+            out["prompt_embeds"]["data"], np.float32).reshape(out["prompt_embeds"]["shape"])
+        embeddings["pooled_projections"] = np.array(
+            out["pooled_prompt_embeds"]["data"], np.float32).reshape(
+                out["pooled_prompt_embeds"]["shape"])
+        embeddings["txt_ids"] = np.zeros((length, 3), np.float32)
+        by_id = dict(base)
+        by_id["prompt_id"] = out["prompt_id"]["data"][0]
         results = {}
-        for kind, make in (("binary", body_binary), ("json", body_json)):
+        for kind, make, inputs in (("binary, embeddings", body_binary, embeddings),
+                                   ("binary, prompt id", body_binary, by_id),
+                                   ("json, embeddings", body_json, embeddings),
+                                   ("json, prompt id", body_json, by_id)):
             times, server = [], []
             for _ in range(args.repeats):
                 start = time.perf_counter()
@@ -90,8 +115,8 @@ def main():
             results[kind] = (statistics.median(times), statistics.median(server), len(body))
         conn.close()
         for kind, (wall, model, size) in results.items():
-            print(f"{kind:6s}: {wall * 1000:8.1f} ms per call (median of {args.repeats}), "
-                  f"request {size / 1e6:6.1f} MB, of which stand-in model {model * 1000:.1f} ms")
+            print(f"{kind:18s}: {wall * 1000:8.1f} ms per call (median of {args.repeats}), "
+                  f"request {size / 1e6:7.2f} MB, of which stand-in model {model * 1000:.1f} ms")
     finally:
         proc.terminate()
         proc.wait()

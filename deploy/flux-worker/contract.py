@@ -6,14 +6,21 @@ Tensors are NCHW like diffusers, batch 1.
   space, (z - shift) * scale (FLUX: C = 16, f = 8, scale 0.3611, shift 0.1159).
 - flux_vae_decode: latent FP32 [1,C,h,w] (diffusion space) -> image FP32 [1,3,h*f,w*f] in [-1,1].
 - flux_text_encode: prompt BYTES [1] -> prompt_embeds FP32 [1,L,D] (T5; FLUX L = 512, D = 4096),
-  pooled_prompt_embeds FP32 [1,P] (CLIP; FLUX P = 768).
+  pooled_prompt_embeds FP32 [1,P] (CLIP; FLUX P = 768), prompt_id BYTES [1]: the worker keeps the
+  two embeddings under that id (PromptCache) for its velocity model (issue 14).
 - flux_velocity: hidden_states FP32 [1,N,K] (2x2-packed latent tokens, K = 8C with the packed
   depth-control latent appended, 4C without), timestep FP32 [1] = sigma in [0,1], guidance FP32
-  [1], encoder_hidden_states FP32 [1,L,D], pooled_projections FP32 [1,P], img_ids FP32 [N,3],
-  txt_ids FP32 [L,3] -> velocity FP32 [1,N,4C], v = eps - x0.
+  [1], img_ids FP32 [N,3], and the text either as prompt_id BYTES [1] (an id flux_text_encode
+  returned; HTTP 410 when the worker no longer holds it) or as encoder_hidden_states FP32 [1,L,D]
+  with pooled_projections FP32 [1,P]; txt_ids FP32 [L,3] optional (zeros) -> velocity FP32
+  [1,N,4C], v = eps - x0.
 - normals: image FP32 [1,3,H,W] RGB in [0,1], foreground FP32 [1,1,H,W] -> normals FP32
   [1,3,H,W], unit view-space normals (x right, y up, z toward the camera), background (0,0,1).
 """
+
+import collections
+import hashlib
+import threading
 
 import numpy as np
 
@@ -29,6 +36,40 @@ T5_WIDTH = 4096
 CLIP_WIDTH = 768
 
 NAMES = ("flux_vae_encode", "flux_vae_decode", "flux_text_encode", "flux_velocity", "normals")
+# The status of a velocity call naming a prompt id this worker does not hold (contract.hpp).
+PROMPT_NOT_CACHED = 410
+
+
+def prompt_id_of(prompt_bytes):
+    """The id of a prompt: the hex SHA-256 of its UTF-8 bytes (the same text, the same id)."""
+    return hashlib.sha256(bytes(prompt_bytes)).hexdigest()
+
+
+class PromptCache:
+    """The text encoder's outputs kept per prompt id for the velocity model, so that a velocity
+    call names its prompt instead of carrying 8 MiB of embeddings (issue 14). Least recently used
+    entries go beyond `capacity` (0: nothing is kept, every id is unknown). Thread-safe."""
+
+    def __init__(self, capacity=16):
+        self.capacity = max(0, int(capacity))
+        self.entries = collections.OrderedDict()
+        self.lock = threading.Lock()
+
+    def put(self, prompt_id, embeds, pooled):
+        with self.lock:
+            if self.capacity == 0:
+                return
+            self.entries[prompt_id] = (embeds, pooled)
+            self.entries.move_to_end(prompt_id)
+            while len(self.entries) > self.capacity:
+                self.entries.popitem(last=False)
+
+    def get(self, prompt_id):
+        with self.lock:
+            item = self.entries.get(prompt_id)
+            if item is not None:
+                self.entries.move_to_end(prompt_id)
+            return item
 
 
 class Model:
@@ -73,7 +114,8 @@ def decode_specs(channels):
 def text_specs(length, width, pooled):
     return ([TensorSpec("prompt", "BYTES", [1])],
             [TensorSpec("prompt_embeds", "FP32", [1, length, width]),
-             TensorSpec("pooled_prompt_embeds", "FP32", [1, pooled])])
+             TensorSpec("pooled_prompt_embeds", "FP32", [1, pooled]),
+             TensorSpec("prompt_id", "BYTES", [1])])
 
 
 def velocity_specs(channels, control, length, width, pooled):
@@ -81,11 +123,48 @@ def velocity_specs(channels, control, length, width, pooled):
     return ([TensorSpec("hidden_states", "FP32", [1, -1, k]),
              TensorSpec("timestep", "FP32", [1]),
              TensorSpec("guidance", "FP32", [1]),
-             TensorSpec("encoder_hidden_states", "FP32", [1, length, width]),
-             TensorSpec("pooled_projections", "FP32", [1, pooled]),
+             TensorSpec("encoder_hidden_states", "FP32", [1, length, width], optional=True),
+             TensorSpec("pooled_projections", "FP32", [1, pooled], optional=True),
+             TensorSpec("prompt_id", "BYTES", [1], optional=True),
              TensorSpec("img_ids", "FP32", [-1, 3]),
-             TensorSpec("txt_ids", "FP32", [length, 3])],
+             TensorSpec("txt_ids", "FP32", [length, 3], optional=True)],
             [TensorSpec("velocity", "FP32", [1, -1, 4 * channels])])
+
+
+def encode_text(prompt_bytes, embeds, pooled, cache):
+    """The text model's outputs for a prompt whose embeddings were computed: the two arrays plus
+    the prompt's id, and the embeddings kept in `cache` under that id."""
+    pid = prompt_id_of(prompt_bytes)
+    cache.put(pid, embeds, pooled)
+    return {"prompt_embeds": embeds, "pooled_prompt_embeds": pooled,
+            "prompt_id": np.array([pid.encode("ascii")], dtype=object)}
+
+
+def velocity_text(tensors, cache, length):
+    """(encoder_hidden_states, pooled_projections, txt_ids) of a velocity request: from the cache
+    when it names a prompt_id (ProtocolError 410 when the id is not held), else the two inputs
+    themselves (ProtocolError 400 when one is missing); txt_ids default to zeros."""
+    if "prompt_id" in tensors:
+        if "encoder_hidden_states" in tensors or "pooled_projections" in tensors:
+            raise ProtocolError(400, "give either 'prompt_id' or the embeddings, not both")
+        raw = tensors["prompt_id"].reshape(-1)[0]
+        pid = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
+        item = cache.get(pid)
+        if item is None:
+            raise ProtocolError(PROMPT_NOT_CACHED, f"prompt id '{pid}' is not cached on this "
+                                f"worker (evicted, or never encoded here); encode the prompt "
+                                f"with flux_text_encode again")
+        embeds, pooled = item
+    else:
+        missing = [n for n in ("encoder_hidden_states", "pooled_projections") if n not in tensors]
+        if missing:
+            raise ProtocolError(400, f"missing input(s) {', '.join(missing)}: give the prompt's "
+                                f"embeddings or its 'prompt_id'")
+        embeds, pooled = tensors["encoder_hidden_states"], tensors["pooled_projections"]
+    txt_ids = tensors.get("txt_ids")
+    if txt_ids is None:
+        txt_ids = np.zeros((embeds.shape[1] if embeds.ndim == 3 else length, 3), np.float32)
+    return embeds, pooled, txt_ids
 
 
 def normals_specs():

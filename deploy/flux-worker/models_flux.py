@@ -9,7 +9,8 @@ step below mirrors one line of that pipeline:
   we take the distribution's mode (its mean) instead of a sample so encoding is deterministic.
 - decode: latent / scaling_factor + shift_factor, vae.decode, clamped to [-1, 1].
 - text: pipeline.encode_prompt(prompt, max_sequence_length=512) -> T5 prompt_embeds [1,512,4096]
-  and CLIP pooled_prompt_embeds [1,768].
+  and CLIP pooled_prompt_embeds [1,768]; kept in the worker's PromptCache under prompt_id, which
+  velocity calls name instead of sending the 8 MiB of embeddings every step (issue 14).
 - velocity: transformer(hidden_states, timestep=sigma, guidance, pooled_projections,
   encoder_hidden_states, txt_ids, img_ids); the pipeline passes t/1000 = sigma and the transformer
   multiplies timestep and guidance by 1000 inside. Its output is what
@@ -78,7 +79,8 @@ class FluxParts:
     """The loaded pipeline and the sizes the contract's metadata is built from (read from the
     component configs, so that they are known for components that are not loaded)."""
 
-    def __init__(self, repo, device, quantize, cpu_offload, names, vae_tiling=False):
+    def __init__(self, repo, device, quantize, cpu_offload, names, vae_tiling=False,
+                 prompt_cache=16):
         from diffusers import AutoencoderKL, FluxTransformer2DModel
         from transformers import AutoConfig
 
@@ -95,6 +97,8 @@ class FluxParts:
         self.width = AutoConfig.from_pretrained(repo, subfolder="text_encoder_2").d_model
         self.pooled = AutoConfig.from_pretrained(repo, subfolder="text_encoder").hidden_size
         self.pipe = load_pipeline(repo, device, quantize, cpu_offload, names, vae_tiling)
+        # Shared by the text encoder and the velocity model (contract.PromptCache).
+        self.prompts = contract.PromptCache(prompt_cache)
         self.device = self.pipe._execution_device
 
     def tensor(self, array, dtype):
@@ -154,7 +158,8 @@ class FluxTextEncode(Model):
         embeds, pooled, _ = p.pipe.encode_prompt(prompt=prompt, prompt_2=None, device=p.device,
                                                  num_images_per_prompt=1,
                                                  max_sequence_length=p.length)
-        return {"prompt_embeds": _numpy(embeds), "pooled_prompt_embeds": _numpy(pooled)}
+        return contract.encode_text(tensors["prompt"].reshape(-1)[0], _numpy(embeds),
+                                    _numpy(pooled), p.prompts)
 
 
 class FluxVelocity(Model):
@@ -170,23 +175,24 @@ class FluxVelocity(Model):
     def infer(self, tensors):
         sigma, guidance = contract.check_velocity_inputs(tensors)
         p = self.parts
+        embeds, pooled, txt_ids = contract.velocity_text(tensors, p.prompts, p.length)
         # The pipeline runs the transformer in the embeddings' dtype (bf16), the timestep
         # included; guidance stays float32 there too.
         out = p.pipe.transformer(
             hidden_states=p.tensor(tensors["hidden_states"], DTYPE),
             timestep=torch.tensor([sigma], device=p.device, dtype=DTYPE),
             guidance=torch.tensor([guidance], device=p.device, dtype=torch.float32),
-            pooled_projections=p.tensor(tensors["pooled_projections"], DTYPE),
-            encoder_hidden_states=p.tensor(tensors["encoder_hidden_states"], DTYPE),
-            txt_ids=p.tensor(tensors["txt_ids"], DTYPE),
+            pooled_projections=p.tensor(pooled, DTYPE),
+            encoder_hidden_states=p.tensor(embeds, DTYPE),
+            txt_ids=p.tensor(txt_ids, DTYPE),
             img_ids=p.tensor(tensors["img_ids"], DTYPE),
             return_dict=False)[0]
         return {"velocity": _numpy(out)}
 
 
-def build(repo, device, quantize, cpu_offload, names, vae_tiling=False):
+def build(repo, device, quantize, cpu_offload, names, vae_tiling=False, prompt_cache=16):
     """The requested flux_* models (names), sharing one pipeline holding only what they need."""
-    parts = FluxParts(repo, device, quantize, cpu_offload, names, vae_tiling)
+    parts = FluxParts(repo, device, quantize, cpu_offload, names, vae_tiling, prompt_cache)
     kinds = {"flux_vae_encode": FluxEncode, "flux_vae_decode": FluxDecode,
              "flux_text_encode": FluxTextEncode, "flux_velocity": FluxVelocity}
     return {name: kinds[name](parts) for name in names}

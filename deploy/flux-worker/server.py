@@ -17,6 +17,7 @@ without --stand-in and need torch, diffusers and a GPU (requirements.txt).
 """
 
 import argparse
+import hashlib
 import hmac
 import json
 import os
@@ -40,11 +41,81 @@ SERVER_VERSION = "1.0"
 DRAIN_LIMIT = 64 << 20
 
 
+class Recorder:
+    """--record DIR: one JSON line per velocity call in DIR/velocity.jsonl (call number, sigma,
+    tokens, K, whether the text came by prompt id, and the SHA-256 of the depth-control half of
+    hidden_states), each distinct control tensor once as DIR/control_<sha[:16]>.f32 (float32
+    little-endian, N x 4C), so that a test can check what the loop sent (issue 14)."""
+
+    def __init__(self, folder):
+        self.folder = folder
+        os.makedirs(folder, exist_ok=True)
+        self.lock = threading.Lock()
+        self.calls = 0
+
+    def velocity(self, inputs, channels4):
+        import numpy as np
+
+        hidden = inputs["hidden_states"][0]
+        control = None
+        if hidden.shape[1] == 2 * channels4:
+            raw = np.ascontiguousarray(hidden[:, channels4:], dtype="<f4").tobytes()
+            control = hashlib.sha256(raw).hexdigest()
+        with self.lock:
+            self.calls += 1
+            entry = {"call": self.calls, "sigma": float(inputs["timestep"][0]),
+                     "tokens": int(hidden.shape[0]), "k": int(hidden.shape[1]),
+                     "prompt_id": "prompt_id" in inputs, "control": control}
+            if control is not None:
+                path = os.path.join(self.folder, f"control_{control[:16]}.f32")
+                if not os.path.exists(path):
+                    with open(path + ".tmp", "wb") as out:
+                        out.write(raw)
+                    os.replace(path + ".tmp", path)
+            with open(os.path.join(self.folder, "velocity.jsonl"), "a") as out:
+                out.write(json.dumps(entry) + "\n")
+
+
+class Fault:
+    """--fault MODEL:AFTER:MODE[:COUNT]: after AFTER answered calls to MODEL, the next COUNT calls
+    (default: every later call) fail with MODE, to test a client's fault handling: 500 or 503
+    (an error answer; 503 with Retry-After: 1), hang (no answer: the client's timeout), exit (the
+    process dies mid-request, like a killed worker), shape (an output of the wrong shape), dtype
+    (INT32 instead of FP32), nan (NaN values, binary outputs)."""
+
+    MODES = ("500", "503", "hang", "exit", "shape", "dtype", "nan")
+
+    def __init__(self, spec):
+        parts = spec.split(":")
+        if len(parts) not in (3, 4) or parts[2] not in self.MODES:
+            raise SystemExit(f"--fault {spec!r}: expected MODEL:AFTER:MODE[:COUNT] with MODE one "
+                             f"of {', '.join(self.MODES)}")
+        self.model, self.mode = parts[0], parts[2]
+        try:
+            self.after = int(parts[1])
+            self.count = int(parts[3]) if len(parts) == 4 else None
+        except ValueError:
+            raise SystemExit(f"--fault {spec!r}: AFTER and COUNT are integers") from None
+        self.seen = 0
+        self.lock = threading.Lock()
+
+    def fires(self, model):
+        if model != self.model:
+            return False
+        with self.lock:
+            self.seen += 1
+            n = self.seen - self.after
+            return n > 0 and (self.count is None or n <= self.count)
+
+
 class Worker:
     """The served models plus what the handlers share: the size limit and the inference lock."""
 
-    def __init__(self, models, max_body_bytes, serialize, quiet, token=None):
+    def __init__(self, models, max_body_bytes, serialize, quiet, token=None, recorder=None,
+                 fault=None):
         self.models = models
+        self.recorder = recorder
+        self.fault = fault
         # When set, every request but the health checks needs "Authorization: Bearer <token>".
         self.token = token
         self.max_body_bytes = max_body_bytes
@@ -251,6 +322,18 @@ class Handler(BaseHTTPRequestHandler):
         request_id = request.get("id")
         if request_id is not None and not isinstance(request_id, str):
             raise ProtocolError(400, "'id' must be a string")
+        fault = self.worker.fault
+        mode = fault.mode if fault is not None and fault.fires(model.name) else None
+        if mode == "exit":
+            os._exit(3)
+        if mode == "hang":
+            time.sleep(3600)
+        if mode in ("500", "503"):
+            if mode == "503":
+                self._send(503, json.dumps({"error": "fault injected: busy"}).encode(),
+                           extra={"Retry-After": "1"})
+                return
+            raise ProtocolError(500, "fault injected: model failure")
         start = time.perf_counter()
         if self.worker.lock is not None:
             with self.worker.lock:
@@ -258,8 +341,22 @@ class Handler(BaseHTTPRequestHandler):
         else:
             outputs = model.infer(inputs)
         elapsed = time.perf_counter() - start
+        if self.worker.recorder is not None and model.name == "flux_velocity":
+            self.worker.recorder.velocity(inputs, model.outputs[0].shape[-1])
+        specs = model.outputs
+        if mode == "shape":
+            outputs = {k: v[..., :-1] if getattr(v, "dtype", None) != object else v
+                       for k, v in outputs.items()}
+        elif mode == "nan":
+            outputs = {k: v * float("nan") if getattr(v, "dtype", None) != object else v
+                       for k, v in outputs.items()}
+        elif mode == "dtype":
+            specs = [protocol.TensorSpec(sp.name, "INT32" if sp.datatype == "FP32" else
+                                         sp.datatype, sp.shape) for sp in model.outputs]
+            outputs = {k: v.astype("int32") if getattr(v, "dtype", None) != object else v
+                       for k, v in outputs.items()}
         body, out_header = protocol.encode_response(model.name, request_id, outputs, selection,
-                                                    model.outputs)
+                                                    specs)
         extra = {"X-Inference-Seconds": f"{elapsed:.6f}"}
         if out_header is None:
             self._send(200, body, extra=extra)
@@ -304,7 +401,8 @@ def load_models(args):
 
         length, width = args.stand_in_text_shape
         models = standin.build(control=not args.stand_in_no_control, length=length, width=width,
-                               pooled=args.stand_in_pooled)
+                               pooled=args.stand_in_pooled, normals=args.stand_in_normals,
+                               prompt_cache=args.prompt_cache)
     else:
         models = {}
         flux_names = [n for n in names if n.startswith("flux_")]
@@ -313,7 +411,8 @@ def load_models(args):
 
             models.update(models_flux.build(args.flux_model, args.device, args.quantize,
                                             args.cpu_offload, flux_names,
-                                            vae_tiling=args.vae_tiling))
+                                            vae_tiling=args.vae_tiling,
+                                            prompt_cache=args.prompt_cache))
         if "normals" in names:
             import models_marigold
 
@@ -350,6 +449,19 @@ def parse_args(argv):
                         help="stand-in pooled_prompt_embeds width (default 768)")
     parser.add_argument("--stand-in-no-control", action="store_true",
                         help="stand-in velocity without a depth-control latent (K = 4C)")
+    parser.add_argument("--stand-in-normals", default="luminance",
+                        choices=["luminance", "sphere", "sphere-flip-x", "sphere-flip-y"],
+                        help="stand-in normals: luminance relief (default) or the sphere of the "
+                             "foreground disc, optionally with x or y flipped (standin.py)")
+    parser.add_argument("--prompt-cache", type=int, default=16,
+                        help="prompts whose text embeddings the worker keeps for velocity calls "
+                             "that name them by prompt_id (default 16; 0: none)")
+    parser.add_argument("--record",
+                        help="(testing) log every velocity call and its depth-control tensor "
+                             "into this folder")
+    parser.add_argument("--fault",
+                        help="(testing) MODEL:AFTER:MODE[:COUNT]: fail calls to MODEL after "
+                             "AFTER answered ones; MODE: " + ", ".join(Fault.MODES))
     parser.add_argument("--flux-model", default="black-forest-labs/FLUX.1-Depth-dev",
                         help="Hugging Face id or local folder of a FluxControlPipeline")
     parser.add_argument("--normals-model", default="GonzaloMG/marigold-e2e-ft-normals",
@@ -381,7 +493,8 @@ def main(argv=None):
                              f"or empty")
     models = load_models(args)
     worker = Worker(models, args.max_body_bytes, serialize=not args.stand_in, quiet=args.quiet,
-                    token=token)
+                    token=token, recorder=Recorder(args.record) if args.record else None,
+                    fault=Fault(args.fault) if args.fault else None)
     server = Server((args.host, args.port), Handler)
     server.worker = worker
     host, port = server.server_address[:2]

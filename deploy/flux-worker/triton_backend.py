@@ -8,6 +8,9 @@ build is the Triton model's name; config.pbtxt parameters choose the weights and
   normals_dtype (fp32|bf16|fp16), processing_resolution (768), stand_in (0|1).
 Triton checks names, datatypes and shapes against config.pbtxt; the model adds the contract's
 own checks (sizes multiple of 8, token counts, sigma range) and answers a TritonError for them.
+Each Triton model is its own instance, so flux_velocity does not see flux_text_encode's prompt
+cache: a velocity call naming a prompt_id is refused, and the client then sends the embeddings
+with every call (remote_backend.hpp).
 
 NOT RUN in this project's CI (no Triton there).
 """
@@ -57,7 +60,7 @@ class TritonPythonModel:
                 outputs = self.model.infer(inputs)
                 responses.append(pb_utils.InferenceResponse(output_tensors=[
                     pb_utils.Tensor(spec.name, outputs[spec.name])
-                    for spec in self.model.outputs]))
+                    for spec in self.model.outputs if spec.name in outputs]))
             except Exception as err:  # one bad request must not fail the others of the batch
                 message = getattr(err, "message", None) or f"{type(err).__name__}: {err}"
                 responses.append(pb_utils.InferenceResponse(

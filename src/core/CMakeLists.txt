@@ -4,6 +4,7 @@ add_library(elevate3d_core STATIC
   contact_sheet.cpp
   image.cpp
   image_io.cpp
+  image_ops.cpp
   mesh.cpp
   mesh_check.cpp
   mesh_stats.cpp

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.hpp"
+#include "core/image_ops.hpp"
 #include "diffusion/frequency_filter.hpp"
 #include "diffusion/schedule.hpp"
 
@@ -52,26 +53,6 @@ void require_size(const Image& im, const Image& like, int channels, const char* 
                      std::to_string(like.width()) + "x" + std::to_string(like.height()) + "x" +
                      std::to_string(channels) + " to match the image");
   }
-}
-
-Image hconcat(const Image& left, const Image& right) {
-  Image out(left.height(), left.width() + right.width(), left.channels());
-  const auto c = static_cast<std::size_t>(left.channels());
-  for (int y = 0; y < left.height(); ++y) {
-    std::copy_n(left.pixel(y, 0), c * static_cast<std::size_t>(left.width()), out.pixel(y, 0));
-    std::copy_n(right.pixel(y, 0), c * static_cast<std::size_t>(right.width()),
-                out.pixel(y, left.width()));
-  }
-  return out;
-}
-
-Image crop_columns(const Image& im, int x0, int width) {
-  Image out(im.height(), width, im.channels());
-  const auto c = static_cast<std::size_t>(im.channels());
-  for (int y = 0; y < im.height(); ++y) {
-    std::copy_n(im.pixel(y, x0), c * static_cast<std::size_t>(width), out.pixel(y, 0));
-  }
-  return out;
 }
 
 // The refinement mask over the model's input, area-resized to the latent, values in [0, 1].
@@ -133,6 +114,12 @@ SamplingMethod parse_method(std::string_view name) {
   if (name == "nc-sdedit" || name == "nc_sdedit") return SamplingMethod::nc_sdedit;
   throw InputError("unknown sampling method '" + std::string(name) +
                    "'; use hfs, sdedit or nc-sdedit");
+}
+
+int swap_until_for_share(int steps, double strength, double share) {
+  const int start = start_index(steps, strength);
+  const int swaps = static_cast<int>(std::lround(share * (steps - start)));
+  return steps - (start + swaps);
 }
 
 SampleResult sample(const LatentCodec& codec, const VelocityModel& model, const SamplerInput& input,

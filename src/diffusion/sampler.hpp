@@ -101,6 +101,12 @@ struct SampleResult {
   int steps_run = 0;
 };
 
+// The t_stop (SamplerOptions::swap_until) that swaps after the first `share` of the steps a run
+// with `steps` and `strength` executes, rounded to the nearest step: the built-in defaults swap 12
+// of their 15 steps (share 0.8, backends/registry.hpp), and a caller that moves the start (other
+// steps or strength) keeps that share with this.
+[[nodiscard]] int swap_until_for_share(int steps, double strength, double share = 0.8);
+
 // Runs the sampler. Throws InputError on bad options (steps < 1, strength outside (0, 1],
 // filter σ ≤ 0, filter_reference_height < 1) or inputs (image not H×W×3 or not a multiple of the
 // codec factor, mask/reference/depth of another size); BackendError when the model returns a

@@ -3,6 +3,7 @@ add_library(elevate3d_models STATIC
   patch_prior.cpp
   pixel_codec.cpp
   luminance_relief.cpp
+  builtin_prior.cpp
 )
 target_link_libraries(elevate3d_models
   PUBLIC elevate3d_core
@@ -15,7 +16,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
 # The Open Inference Protocol client backend (issue 8): protocol, tensor contract, HTTP client and
-# the remote codec / velocity / normals. Below the registry, which creates it by name.
+# the remote codec / velocity / normals. Below the backends (src/backends/), which wrap it.
 add_library(elevate3d_remote STATIC
   remote/protocol.cpp
   remote/contract.cpp
@@ -24,16 +25,11 @@ add_library(elevate3d_remote STATIC
 )
 target_link_libraries(elevate3d_remote
   PUBLIC elevate3d_models
-  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 
-# The backend registry sits above both models and the sampler (its Backend carries the sampler
-# defaults that suit each backend), so it is its own library.
-add_library(elevate3d_backends STATIC registry.cpp)
-target_link_libraries(elevate3d_backends PUBLIC elevate3d_models elevate3d_diffusion elevate3d_remote)
-
-# `elevate3d serve`: the protocol server of the built-in models; above the registry
-# (make_backend("builtin") builds its prior).
+# `elevate3d serve`: the protocol server of the built-in models (models/builtin_prior.hpp builds
+# its prior as the builtin backend does).
 add_library(elevate3d_serve STATIC remote/server.cpp)
 target_link_libraries(elevate3d_serve
-  PUBLIC elevate3d_backends elevate3d_remote
+  PUBLIC elevate3d_models elevate3d_remote
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)

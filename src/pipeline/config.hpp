@@ -6,7 +6,7 @@
 // writes it; a test checks the file in the repository is that output).
 //
 // Keys are "section.name" (YAML: a map per section). Optional sampler keys default to "backend":
-// the backend's own sampler defaults (models/registry.hpp), since the built-in prior needs other
+// the backend's own sampler defaults (backends/registry.hpp), since the built-in prior needs other
 // values than the paper's FLUX settings (DESIGN.md section 8).
 
 #include <cstdint>
@@ -21,9 +21,11 @@ namespace e3d {
 
 struct RefineConfig {
   struct Run {
-    std::string backend = "builtin";  // builtin | remote
+    std::string backend = "builtin";  // builtin | remote | identity | reference
     // The remote backend's Open Inference Protocol server ("http://HOST:PORT"); required for it.
     std::string endpoint;
+    // The reference backend's high-quality model (a file path); required for it.
+    std::string reference;
     std::uint64_t seed = 0;
     std::string prompt;
     int resolution = 512;        // pixels per view (the grid is resolution × 2·resolution)
@@ -71,9 +73,10 @@ struct RefineConfig {
     std::optional<int> blend_until_step;
     std::optional<bool> time_shift;
   } sampler;
-  struct Builtin {  // the built-in backend's patch prior (models/patch_prior.hpp, registry.hpp)
+  struct Builtin {  // the built-in backend's patch prior (models/patch_prior.hpp,
+                    // builtin_prior.hpp)
     std::string patch_aggregation = "tent";  // average | tent | centre
-    int patch_stride = 3;                       // average and tent aggregation
+    int patch_stride = 3;                    // average and tent aggregation
   } builtin;
   struct Normals {
     double relief_strength = 4.0;

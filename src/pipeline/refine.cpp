@@ -11,10 +11,12 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 
+#include "backends/registry.hpp"
 #include "core/atomic_write.hpp"
 #include "core/contact_sheet.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
+#include "core/image_ops.hpp"
 #include "core/mesh_check.hpp"
 #include "core/transform.hpp"
 #include "diffusion/sampler.hpp"
@@ -26,9 +28,8 @@
 #include "geometry/reliability_filter.hpp"
 #include "geometry/unproject.hpp"
 #include "io/mesh_io.hpp"
-#include "models/luminance_relief.hpp"
-#include "models/registry.hpp"
 #include "pipeline/run_state.hpp"
+#include "render/depth_control.hpp"
 #include "render/gbuffer.hpp"
 #include "texture/bake.hpp"
 #include "texture/projection_texture.hpp"
@@ -50,19 +51,6 @@ std::uint64_t view_seed(std::uint64_t run_seed, int order) {
   z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
   z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
   return z ^ (z >> 31);
-}
-
-// RGBA render over white → RGB (the images the sampler and the normal predictor see).
-Image over_white(const Image& rgba) {
-  Image out(rgba.height(), rgba.width(), 3);
-  const float* s = rgba.data().data();
-  float* d = out.data().data();
-  const std::size_t n = static_cast<std::size_t>(rgba.height()) * rgba.width();
-  for (std::size_t i = 0; i < n; ++i) {
-    const float a = s[4 * i + 3];
-    for (int c = 0; c < 3; ++c) d[3 * i + c] = a * s[4 * i + c] + (1.0f - a);
-  }
-  return out;
 }
 
 // The refined image cut out with the rendered silhouette (DESIGN.md section 5, last item): RGB
@@ -98,20 +86,6 @@ Image normals_to_color(const Image& normals, const Image& foreground) {
       out.data()[3 * i + c] =
           foreground.data()[i] > 0.5f ? 0.5f * (normals.data()[3 * i + c] + 1.0f) : 1.0f;
     }
-  }
-  return out;
-}
-
-// [left | right] side by side (same height and channels).
-Image side_by_side(const Image& left, const Image& right) {
-  const int c = left.channels();
-  Image out(left.height(), left.width() + right.width(), c);
-  const auto lw = static_cast<std::size_t>(left.width()) * c;
-  const auto rw = static_cast<std::size_t>(right.width()) * c;
-  for (int y = 0; y < left.height(); ++y) {
-    const auto row = static_cast<std::size_t>(y);
-    std::copy_n(left.data().data() + row * lw, lw, out.data().data() + row * (lw + rw));
-    std::copy_n(right.data().data() + row * rw, rw, out.data().data() + row * (lw + rw) + lw);
   }
   return out;
 }
@@ -152,7 +126,7 @@ PatchPriorOptions patch_options(const RefineConfig& c) {
 
 SamplerOptions sampler_options(const RefineConfig& c, const Backend& backend, RefineType type,
                                std::uint64_t seed) {
-  SamplerOptions o = backend.defaults;
+  SamplerOptions o = backend.sampler_defaults();
   o.method = parse_method(c.run.method);
   if (c.sampler.steps) o.steps = *c.sampler.steps;
   if (c.sampler.strength) o.strength = *c.sampler.strength;
@@ -164,9 +138,7 @@ SamplerOptions sampler_options(const RefineConfig& c, const Backend& backend, Re
   } else if (c.sampler.steps || c.sampler.strength) {
     // Keep the built-in share of swapped steps (the first 80% of the executed ones) when the
     // step count or the strength moves the start (as `elevate3d enhance` does).
-    const int start = start_index(o.steps, o.strength);
-    const int swaps = static_cast<int>(std::lround(0.8 * (o.steps - start)));
-    o.swap_until = o.steps - (start + swaps);
+    o.swap_until = swap_until_for_share(o.steps, o.strength);
   }
   if (type == RefineType::kNegligible) {
     // DESIGN.md section 4: plain SDEdit at strength 0.4 inside the mask.
@@ -195,6 +167,7 @@ void write_json(const fs::path& path, const nlohmann::json& j) {
 
 constexpr const char* kRefinedRaw = "refined.rawimg";
 constexpr const char* kReferenceRaw = "reference.rawimg";
+constexpr const char* kReferenceDepthRaw = "reference_depth.rawimg";
 constexpr const char* kPatchRaw = "patch.rawmesh";
 constexpr const char* kMeshRaw = "mesh.rawmesh";
 
@@ -209,6 +182,26 @@ ProjectionOptions projection_options(const RefineConfig& c) {
   return popt;
 }
 
+// Everything the backends are built from (backends/backend.hpp), from the run config: the one
+// place a run's backend is configured. The reference model (run.reference), when given, is read
+// and placed in the normalized input's frame with the input's own normalization `to_unit`, so
+// that a degraded copy and its source line up.
+BackendConfig backend_config(const RefineConfig& c, const Similarity& to_unit) {
+  BackendConfig bc;
+  bc.self_exemplars = true;  // the view's own render: the built-in prior's exemplars
+  bc.patch = patch_options(c);
+  bc.relief = {c.normals.relief_strength, c.normals.relief_sigma_fine,
+               c.normals.relief_sigma_coarse};
+  bc.remote = remote_options(c);
+  if (!c.run.reference.empty()) {
+    Mesh reference = read_mesh(c.run.reference);
+    sanitize_mesh(reference, "the reference model '" + c.run.reference + "'");
+    apply_similarity(reference, to_unit);
+    bc.reference_mesh = std::make_shared<const Mesh>(std::move(reference));
+  }
+  return bc;
+}
+
 struct Loop {
   Loop(const RefineConfig& c, const fs::path& dir, const RefineCallbacks& cb)
       : config(c),
@@ -216,9 +209,7 @@ struct Loop {
         callbacks(cb),
         resolution(c.run.resolution),
         geometry(!c.run.texture_only),
-        projection(projection_options(c)),
-        predictor({c.normals.relief_strength, c.normals.relief_sigma_fine,
-                   c.normals.relief_sigma_coarse}) {}
+        projection(projection_options(c)) {}
 
   const RefineConfig& config;
   const fs::path& run_dir;
@@ -234,11 +225,13 @@ struct Loop {
   std::vector<Mesh> patches;
   std::vector<Camera> patch_cameras;
   std::optional<Image> reference;
-  RunCheckpoint checkpoint;  // counts, flags and the records of the finished views
+  std::optional<Image> reference_depth;  // the reference view's depth control (H×W×1)
+  RunCheckpoint checkpoint;              // counts, flags and the records of the finished views
   // The fusion whose mesh.rawmesh the current view's fusion made obsolete (−1: none): a resume
   // reads only the last fusion's, so the older copy goes once the new checkpoint is on disk.
   int superseded_fusion = -1;
-  LuminanceReliefPredictor predictor;
+  // The run's models, built once (backends/registry.hpp) and used by every view.
+  std::unique_ptr<Backend> backend;
 };
 
 // What one refined view produced (empty layers where a stage did not run).
@@ -252,9 +245,8 @@ struct ViewWork {
   bool did_geometry = false;
   bool fused = false;
   bool set_reference = false;  // this view's refined_rgb became the reference
-  // A served backend's normal predictor (Marigold-E2E on a GPU worker, or `serve`'s built-in
-  // one); null for the in-process built-in backend, whose predictor is loop.predictor.
-  std::unique_ptr<NormalPredictor> served_normals;
+  Image depth_control;         // the view's depth conditioning (render/depth_control.hpp)
+  ViewContext context;         // what the backend is told about the view
 };
 
 // Deviation (see refine.hpp): the main schedule's coarse renders of the input seed the projection
@@ -330,7 +322,10 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
       loop.patches.push_back(read_raw_mesh(folder(v) / kPatchRaw));
       loop.patch_cameras.push_back(v.camera);
     }
-    if (!loop.reference) loop.reference = read_raw_image(folder(v) / kReferenceRaw);
+    if (!loop.reference) {
+      loop.reference = read_raw_image(folder(v) / kReferenceRaw);
+      loop.reference_depth = read_raw_image(folder(v) / kReferenceDepthRaw);
+    }
   }
   if (checkpoint.last_fusion_order >= 0) rerender_projection_depths(loop);
   loop.checkpoint = checkpoint;
@@ -361,32 +356,31 @@ void finish_view(Loop& loop, const RefineViewRecord& rec, const Camera& camera, 
   if (loop.callbacks.view_finished) loop.callbacks.view_finished(rec);
 }
 
-// HFS-SDEdit on [reference | view] (or the render itself for geometry-only runs).
+// HFS-SDEdit on [reference | view] (or the render itself for geometry-only runs), with the
+// view's depth control laid out like the grid: [reference depth | view depth].
 void refine_texture(Loop& loop, ViewWork& w, int order) {
   const RefineConfig& config = loop.config;
-  w.render_rgb = over_white(w.g.color);
   w.refined_rgb = w.render_rgb;
   if (!config.run.geometry_only) {
-    BackendConfig bc;
-    bc.self_exemplar_source = w.render_rgb;
-    bc.patch = patch_options(config);
-    bc.remote = remote_options(config);
-    Backend backend = make_backend(config.run.backend, bc);
-    if (config.run.backend != "builtin") w.served_normals = std::move(backend.normals);
     SamplerInput si;
     si.image = w.render_rgb;
     si.prompt = "Orthographic camera. A two-view image grid. Image with a white background. " +
                 config.run.prompt;
     // Significant views are refined whole; minor and negligible ones inside the mask only.
     if (w.assessment.type != RefineType::kSignificant) si.mask = w.assessment.mask;
-    if (loop.reference) si.reference = *loop.reference;
+    if (loop.reference) {
+      si.reference = *loop.reference;
+      si.reference_depth = *loop.reference_depth;
+    }
+    si.depth = w.depth_control;
+    const Backend& backend = *loop.backend;
+    const std::unique_ptr<VelocityModel> velocity = backend.velocity_for(w.context);
     const SamplerOptions so =
         sampler_options(config, backend, w.assessment.type, view_seed(config.run.seed, order));
-    const SampleResult sr =
-        sample(*backend.codec, *backend.velocity, si, so, [&](const StepInfo& s) {
-          if (loop.callbacks.sampler_step) loop.callbacks.sampler_step(s.step + 1, s.steps);
-          return true;
-        });
+    const SampleResult sr = sample(backend.codec(), *velocity, si, so, [&](const StepInfo& s) {
+      if (loop.callbacks.sampler_step) loop.callbacks.sampler_step(s.step + 1, s.steps);
+      return true;
+    });
     w.refined_rgb = sr.image;
   }
   w.refined = cut_out(w.refined_rgb, w.g.color);
@@ -397,16 +391,7 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const RefineConfig& config = loop.config;
   const GBuffer& g = w.g;
   auto t0 = Clock::now();
-  if (config.run.backend != "builtin" && !w.served_normals) {
-    // Geometry-only runs make no sampler backend; the served predictor still does the normals.
-    BackendConfig bc;
-    bc.self_exemplar_source = w.render_rgb;
-    bc.remote = remote_options(config);
-    w.served_normals = make_backend(config.run.backend, bc).normals;
-  }
-  const NormalPredictor& predictor =
-      w.served_normals ? *w.served_normals : static_cast<const NormalPredictor&>(loop.predictor);
-  w.pred = predictor.predict(w.refined_rgb, g.foreground);
+  w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
   L0Options l0;
   l0.lambda = config.geometry.l0_lambda;
   l0.kappa = config.geometry.l0_kappa;
@@ -490,12 +475,16 @@ void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewReco
       write_image(dir / "render.png", w.g.color);
       write_image(dir / "mask.png", w.assessment.mask);
       if (loop.reference && loop.checkpoint.refined_count > 0) {
-        write_image(dir / "grid.png", side_by_side(*loop.reference, w.render_rgb));
+        write_image(dir / "grid.png", hconcat(*loop.reference, w.render_rgb));
       }
+      write_image(dir / "depth_control.png", w.depth_control);
       write_image(dir / "refined.png", w.refined);
       write_image(dir / "depth_prior.exr", w.g.depth, BitDepth::kFloat);
       write_raw_image(dir / kRefinedRaw, w.refined);
-      if (w.set_reference) write_raw_image(dir / kReferenceRaw, *loop.reference);
+      if (w.set_reference) {
+        write_raw_image(dir / kReferenceRaw, *loop.reference);
+        write_raw_image(dir / kReferenceDepthRaw, *loop.reference_depth);
+      }
       if (w.did_geometry) {
         write_image(dir / "normals_pred.png", normals_to_color(w.pred, w.g.foreground));
         write_image(dir / "normals_base.png", normals_to_color(w.base_n, w.g.foreground));
@@ -548,13 +537,32 @@ bool run_view(Loop& loop) {
     return true;
   }
 
-  t0 = Clock::now();
-  refine_texture(loop, w, order);
-  rec.seconds["sampler"] = seconds_since(t0);
+  w.render_rgb = over_white(w.g.color);
+  w.depth_control = disparity_control(w.g.depth);
+  w.context.image = w.render_rgb;
+  w.context.reference = loop.reference;
+  w.context.camera = w.camera;
+  w.context.render = &w.g;
+  try {
+    t0 = Clock::now();
+    refine_texture(loop, w, order);
+    rec.seconds["sampler"] = seconds_since(t0);
 
-  if (loop.geometry && rec.type != RefineType::kNegligible) {
-    refine_geometry(loop, w, rec);
-    if (!w.patch.faces.empty()) fuse(loop, w, rec, order);
+    if (loop.geometry && rec.type != RefineType::kNegligible) {
+      refine_geometry(loop, w, rec);
+      if (!w.patch.faces.empty()) fuse(loop, w, rec, order);
+    }
+  } catch (const BackendError& e) {
+    // The models failed (a worker down, timing out or breaking the contract): nothing of this
+    // view is on disk, the finished ones and their checkpoint are, so the run resumes here.
+    const std::size_t done = loop.checkpoint.views.size();
+    throw BackendError("view " + std::to_string(order + 1) + " (yaw " +
+                       std::to_string(std::lround(pv->angles.yaw_deg)) + ", pitch " +
+                       std::to_string(std::lround(pv->angles.pitch_deg)) + "): " + e.what() +
+                       ". The run directory '" + loop.run_dir.string() + "' keeps the " +
+                       std::to_string(done) + " finished view" + (done == 1 ? "" : "s") +
+                       ": once the models answer again, run the same command with --resume to "
+                       "continue");
   }
 
   // ---- Projection texture and planner.
@@ -568,6 +576,7 @@ bool run_view(Loop& loop) {
   }
   if (!loop.reference) {
     loop.reference = w.refined_rgb;
+    loop.reference_depth = w.depth_control;
     w.set_reference = true;
   }
   rec.seconds["projection"] = seconds_since(t0);
@@ -646,6 +655,7 @@ RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs
   loop.renderer = std::make_shared<const MeshRenderer>(loop.base);
   loop.planner.emplace(loop.base, loop.renderer, planner_options(config));
   seed_projection(loop);
+  loop.backend = make_backend(config.run.backend, backend_config(config, to_unit));
 
   RefineResult result;
   if (resume_from) {

@@ -9,6 +9,7 @@ endif()
 add_library(elevate3d_render STATIC
   gbuffer.cpp
   texture_sample.cpp
+  depth_control.cpp
 )
 target_link_libraries(elevate3d_render
   PUBLIC elevate3d_core

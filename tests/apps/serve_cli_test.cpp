@@ -8,10 +8,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "core/image.hpp"
 #include "core/image_io.hpp"
@@ -224,10 +226,20 @@ TEST_F(ServeCli, RefineRemoteEqualsInProcess) {
   const CliRun a = testing_cli::run_cli("refine " + quoted(spot) + " -o " +
                                         quoted(dir_ / "local.glb") + kRefineSmall);
   ASSERT_EQ(a.code, 0) << a.out;
-  const CliRun b = testing_cli::run_cli("refine " + quoted(spot) + " -o " +
-                                        quoted(dir_ / "remote.glb") + kRefineSmall +
-                                        " --backend remote --endpoint " + server.endpoint());
+  const CliRun b =
+      testing_cli::run_cli("refine " + quoted(spot) + " -o " + quoted(dir_ / "remote.glb") +
+                           kRefineSmall + " --backend remote --endpoint " + server.endpoint());
   ASSERT_EQ(b.code, 0) << b.out;
+  // The same run directory layout, file for file.
+  const auto listing = [](const fs::path& root) {
+    std::vector<std::string> names;
+    for (const auto& e : fs::recursive_directory_iterator(root)) {
+      names.push_back(fs::relative(e.path(), root).string());
+    }
+    std::sort(names.begin(), names.end());
+    return names;
+  };
+  EXPECT_EQ(listing(dir_ / "local_run"), listing(dir_ / "remote_run"));
   int views = 0;
   for (const auto& entry : fs::directory_iterator(dir_ / "local_run")) {
     if (!fs::exists(entry.path() / "refined.png")) continue;
@@ -255,10 +267,11 @@ TEST_F(ServeCli, RefineKeepsFinishedViewsWhenTheServerGoesAwayAndResumes) {
   const fs::path spot = fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj";
   const fs::path out = dir_ / "out.glb";
   const fs::path log = dir_ / "refine.log";
-  const std::string args = " --resolution 96 --max-views 3 --set fusion.points=20000"
-                           " --set fusion.octree_depth=6 --export-faces 1500"
-                           " --set export.resolution=256 --set sampler.steps=4 --quiet"
-                           " --backend remote --set remote.retries=0";
+  const std::string args =
+      " --resolution 96 --max-views 3 --set fusion.points=20000"
+      " --set fusion.octree_depth=6 --export-faces 1500"
+      " --set export.resolution=256 --set sampler.steps=4 --quiet"
+      " --backend remote --set remote.retries=0";
   ServeProcess first("");
   ASSERT_GT(first.port(), 0) << first.log();
   const std::string cmd = std::string("exec ") + E3D_CLI + " refine " + quoted(spot) + " -o " +
@@ -315,6 +328,20 @@ TEST_F(ServeCli, RefineKeepsFinishedViewsWhenTheServerGoesAwayAndResumes) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(out));
   EXPECT_EQ(second.stop(SIGTERM), 0) << second.log();
+}
+
+// `doctor` against the served built-in models: every model meets the contract, every call
+// answers, and the built-in relief normals carry no sphere shape (inconclusive, not a failure).
+TEST_F(ServeCli, DoctorPassesAgainstServe) {
+  ServeProcess server("");
+  ASSERT_GT(server.port(), 0) << server.log();
+  const CliRun r = testing_cli::run_cli("doctor --endpoint " + server.endpoint());
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("model flux_velocity"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("call normals"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("inconclusive"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("pass:"), std::string::npos) << r.out;
+  EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
 }
 
 TEST_F(ServeCli, RefusesBadOptions) {

@@ -38,3 +38,13 @@ if(TARGET elevate3d_remote)
   target_compile_definitions(remote_worker_test PRIVATE E3D_PYTHON3="${E3D_PYTHON3}"
     E3D_FLUX_WORKER="${E3D_FLUX_WORKER}")
 endif()
+
+# `elevate3d refine --backend remote` and `elevate3d doctor` against the worker's stand-ins, end
+# to end (issue 14).
+if(TARGET elevate3d)
+  e3d_add_test(refine_standin_test SOURCES refine_standin_test.cpp
+    LIBS elevate3d_io elevate3d_remote elevate3d_core nlohmann_json::nlohmann_json)
+  target_compile_definitions(refine_standin_test PRIVATE E3D_PYTHON3="${E3D_PYTHON3}"
+    E3D_FLUX_WORKER="${E3D_FLUX_WORKER}" E3D_CLI="$<TARGET_FILE:elevate3d>")
+  add_dependencies(refine_standin_test elevate3d)
+endif()

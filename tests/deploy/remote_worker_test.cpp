@@ -24,118 +24,16 @@
 #include "core/image.hpp"
 #include "models/latent.hpp"
 #include "models/remote/remote_backend.hpp"
+#include "worker_process.hpp"
 
 extern char** environ;
 
 namespace e3d {
 namespace {
 
-constexpr int kChannels = 16;
-constexpr int kFactor = 8;
-
-// A stand-in worker process on a free port; killed (SIGTERM, then reaped) on destruction.
-class WorkerProcess {
- public:
-  explicit WorkerProcess(std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {E3D_PYTHON3, "-B", E3D_FLUX_WORKER, "--stand-in",
-                                     "--port",    "0",  "--quiet"};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    int fds[2];
-    // Close-on-exec: a second worker must not inherit the first one's pipe (dup2 onto
-    // stdout clears the flag for the child's own end).
-    if (pipe2(fds, O_CLOEXEC) != 0) throw IoError("pipe failed");
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_adddup2(&actions, fds[1], 1);
-    posix_spawn_file_actions_addclose(&actions, fds[0]);
-    posix_spawn_file_actions_addclose(&actions, fds[1]);
-    const int rc = posix_spawn(&pid_, argv[0], &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    close(fds[1]);
-    out_ = fds[0];
-    if (rc != 0) {
-      pid_ = -1;
-      stop();
-      throw IoError("could not start " + std::string(E3D_PYTHON3));
-    }
-    try {
-      port_ = read_port();
-    } catch (...) {
-      stop();  // a throwing constructor runs no destructor
-      throw;
-    }
-  }
-  ~WorkerProcess() { stop(); }
-  WorkerProcess(const WorkerProcess&) = delete;
-  WorkerProcess& operator=(const WorkerProcess&) = delete;
-
-  [[nodiscard]] std::string endpoint() const { return "http://127.0.0.1:" + std::to_string(port_); }
-
- private:
-  // The worker's first stdout line: "... listening on http://HOST:PORT (...)"; bounded wait.
-  int read_port() {
-    std::string line;
-    while (line.find('\n') == std::string::npos) {
-      pollfd p{out_, POLLIN, 0};
-      if (poll(&p, 1, 30000) <= 0) throw IoError("the worker printed no address in 30 s");
-      char buf[256];
-      const ssize_t n = read(out_, buf, sizeof buf);
-      if (n <= 0) throw IoError("the worker exited before listening: '" + line + "'");
-      line.append(buf, static_cast<std::size_t>(n));
-    }
-    const std::string key = "listening on http://";
-    const std::size_t at = line.find(key);
-    const std::size_t colon = line.find(':', at + key.size());
-    if (at == std::string::npos || colon == std::string::npos) {
-      throw IoError("unexpected worker output: '" + line + "'");
-    }
-    return std::stoi(line.substr(colon + 1));
-  }
-
-  void stop() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-      pid_ = -1;
-    }
-    if (out_ >= 0) close(out_);
-    out_ = -1;
-  }
-
-  pid_t pid_ = -1;
-  int out_ = -1;
-  int port_ = 0;
-};
-
-// standin.py: A[c][k] = cos(0.5 (c+1)(k+1)).
-double mix(int c, int k) { return std::cos(0.5 * (c + 1) * (k + 1)); }
-
-// The stand-in encoder on a [0,1] image (the client maps it to [−1,1]): latent(y, x, c).
-Latent expected_latent(const Image& rgb) {
-  Latent out(rgb.height() / kFactor, rgb.width() / kFactor, kChannels);
-  for (int y = 0; y < out.height(); ++y) {
-    for (int x = 0; x < out.width(); ++x) {
-      std::array<double, 3> box{};
-      for (int dy = 0; dy < kFactor; ++dy) {
-        for (int dx = 0; dx < kFactor; ++dx) {
-          for (int k = 0; k < 3; ++k) {
-            box[k] += 2.0 * rgb.at(y * kFactor + dy, x * kFactor + dx, k) - 1.0;
-          }
-        }
-      }
-      for (int c = 0; c < kChannels; ++c) {
-        double z = 0.0;
-        for (int k = 0; k < 3; ++k) z += mix(c, k) * box[k] / (kFactor * kFactor);
-        out.at(y, x, c) = static_cast<float>((z - 0.1159) * 0.3611);
-      }
-    }
-  }
-  return out;
-}
+using testing_worker::expected_latent;
+using testing_worker::kChannels;
+using testing_worker::WorkerProcess;
 
 // Mean of the stand-in's prompt_embeds ([1,L,D]: row l = byte l / 255) plus the mean of its
 // pooled embeddings ([1,P]: m (p+1)/P, m = mean byte / 255).
@@ -163,11 +61,13 @@ Image test_image(int h, int w, double phase) {
   return im;
 }
 
-RemoteParts connect(const WorkerProcess& worker, bool binary = true) {
+std::unique_ptr<RemoteModels> connect(const WorkerProcess& worker, bool binary = true,
+                                      bool inline_text = false) {
   RemoteOptions options;
   options.client.endpoint = worker.endpoint();
   options.client.binary = binary;
-  return make_remote_parts(options, RemoteExemplars{});
+  options.inline_prompt_embeddings = inline_text;
+  return std::make_unique<RemoteModels>(options);
 }
 
 class RemoteWorkerTest : public ::testing::Test {
@@ -191,12 +91,12 @@ WorkerProcess* RemoteWorkerTest::worker_ = nullptr;
 std::string RemoteWorkerTest::start_error_;
 
 TEST_F(RemoteWorkerTest, CodecMatchesTheStandInVae) {
-  const RemoteParts parts = connect(*worker_);
-  EXPECT_EQ(parts.codec->channels(), 16);
-  EXPECT_EQ(parts.codec->downsampling_factor(), 8);
-  EXPECT_EQ(parts.velocity_platform, "elevate3d_standin");
+  const std::unique_ptr<RemoteModels> parts = connect(*worker_);
+  EXPECT_EQ(parts->codec().channels(), 16);
+  EXPECT_EQ(parts->codec().downsampling_factor(), 8);
+  EXPECT_EQ(parts->velocity_platform(), "elevate3d_standin");
   const Image rgb = test_image(16, 24, 0.0);
-  const Latent z = parts.codec->encode(rgb);
+  const Latent z = parts->codec().encode(rgb);
   const Latent want = expected_latent(rgb);
   ASSERT_EQ(z.height(), 2);
   ASSERT_EQ(z.width(), 3);
@@ -204,7 +104,7 @@ TEST_F(RemoteWorkerTest, CodecMatchesTheStandInVae) {
   for (std::size_t i = 0; i < z.size(); ++i) EXPECT_NEAR(z.data()[i], want.data()[i], 2e-6) << i;
 
   // decode(encode(x)) is the 8×8 block average (the stand-in decoder is A's pseudo-inverse).
-  const Image back = parts.codec->decode(z);
+  const Image back = parts->codec().decode(z);
   ASSERT_EQ(back.height(), 16);
   ASSERT_EQ(back.width(), 24);
   for (int y = 0; y < 16; ++y) {
@@ -263,7 +163,7 @@ Image test_depth(int h, int w) {
 }
 
 TEST_F(RemoteWorkerTest, VelocityPacksTokensIdsDepthAndPrompt) {
-  const RemoteParts parts = connect(*worker_);
+  const std::unique_ptr<RemoteModels> parts = connect(*worker_);
   const Latent x = test_latent(4, 6);
   Conditioning cond;
   cond.prompt = "Orthographic camera. A two-view image grid. A cow.";
@@ -278,25 +178,25 @@ TEST_F(RemoteWorkerTest, VelocityPacksTokensIdsDepthAndPrompt) {
   const Latent control = expected_latent(control_rgb);
   const double text = text_terms(cond.prompt, 512, 768);
   for (double sigma : {1.0, 0.55, 0.05}) {
-    const Latent v = parts.velocity->velocity(x, sigma, cond);
+    const Latent v = parts->velocity({})->velocity(x, sigma, cond);
     expect_velocity(v, x, control, sigma, text);
   }
   // A new prompt and a new depth image are picked up (the client caches both by content).
   cond.prompt = "";
   cond.depth = Image(32, 48, 1, 0.25f);
-  const Latent v = parts.velocity->velocity(x, 0.5, cond);
+  const Latent v = parts->velocity({})->velocity(x, 0.5, cond);
   expect_velocity(v, x, expected_latent(Image(32, 48, 3, 0.25f)), 0.5, 0.0);
 }
 
 TEST_F(RemoteWorkerTest, VelocityWithoutDepthIsRefusedForADepthModel) {
-  const RemoteParts parts = connect(*worker_);
+  const std::unique_ptr<RemoteModels> parts = connect(*worker_);
   Conditioning cond;
-  EXPECT_THROW((void)parts.velocity->velocity(test_latent(2, 2), 0.5, cond), InputError);
+  EXPECT_THROW((void)parts->velocity({})->velocity(test_latent(2, 2), 0.5, cond), InputError);
 }
 
 TEST_F(RemoteWorkerTest, NormalsFromTheStandInLuminanceRelief) {
-  const RemoteParts parts = connect(*worker_);
-  ASSERT_NE(parts.normals, nullptr);
+  const std::unique_ptr<RemoteModels> parts = connect(*worker_);
+  ASSERT_NE(parts->normals(), nullptr);
   // Grey ramp brighter to the right (slope 0.05 per pixel): relief 8·Y, n ∝ (−0.4, 0, 1).
   const int h = 8;
   const int w = 10;
@@ -307,7 +207,7 @@ TEST_F(RemoteWorkerTest, NormalsFromTheStandInLuminanceRelief) {
       for (int c = 0; c < 3; ++c) rgb.at(y, x, c) = 0.2f + 0.05f * x;
     }
   }
-  const Image n = parts.normals->predict(rgb, fg);
+  const Image n = parts->normals()->predict(rgb, fg);
   ASSERT_EQ(n.height(), h);
   ASSERT_EQ(n.width(), w);
   ASSERT_EQ(n.channels(), 3);
@@ -325,7 +225,7 @@ TEST_F(RemoteWorkerTest, NormalsFromTheStandInLuminanceRelief) {
       for (int c = 0; c < 3; ++c) rgb.at(y, x, c) = 0.1f + 0.02f * y;
     }
   }
-  const Image up = parts.normals->predict(rgb, fg);
+  const Image up = parts->normals()->predict(rgb, fg);
   EXPECT_NEAR(up.at(4, 5, 1), 0.16 / std::hypot(0.16, 1.0), 1e-5);
   EXPECT_NEAR(up.at(4, 5, 0), 0.0, 1e-5);
 }
@@ -334,16 +234,16 @@ TEST_F(RemoteWorkerTest, JsonTransportAndOtherTextShapes) {
   // Small text embeddings keep the JSON bodies small; the client reads L, D and P from the
   // served metadata, so the same code drives it.
   const WorkerProcess small({"--stand-in-text-shape", "6x5", "--stand-in-pooled", "4"});
-  const RemoteParts json = connect(small, /*binary=*/false);
-  const RemoteParts binary = connect(small, /*binary=*/true);
+  const std::unique_ptr<RemoteModels> json = connect(small, /*binary=*/false);
+  const std::unique_ptr<RemoteModels> binary = connect(small, /*binary=*/true);
   const Image rgb = test_image(16, 16, 0.7);
-  EXPECT_EQ(json.codec->encode(rgb), binary.codec->encode(rgb));
+  EXPECT_EQ(json->codec().encode(rgb), binary->codec().encode(rgb));
   const Latent x = test_latent(2, 2);
   Conditioning cond;
   cond.prompt = "cow";
   cond.depth = test_depth(16, 16);
-  const Latent vj = json.velocity->velocity(x, 0.3, cond);
-  EXPECT_EQ(vj, binary.velocity->velocity(x, 0.3, cond));
+  const Latent vj = json->velocity({})->velocity(x, 0.3, cond);
+  EXPECT_EQ(vj, binary->velocity({})->velocity(x, 0.3, cond));
   Image control_rgb(16, 16, 3);
   for (int y = 0; y < 16; ++y) {
     for (int col = 0; col < 16; ++col) {
@@ -353,13 +253,98 @@ TEST_F(RemoteWorkerTest, JsonTransportAndOtherTextShapes) {
   expect_velocity(vj, x, expected_latent(control_rgb), 0.3, text_terms("cow", 6, 4));
 }
 
+// Issue 14: the worker keeps the prompt's embeddings; velocity calls name them by id. Same values
+// as sending them inline, one text call, and a request 8 MiB smaller (FLUX's [1,512,4096] FP32).
+TEST_F(RemoteWorkerTest, VelocityNamesThePromptById) {
+  const std::unique_ptr<RemoteModels> by_id = connect(*worker_);
+  const std::unique_ptr<RemoteModels> inline_text = connect(*worker_, true, /*inline_text=*/true);
+  EXPECT_TRUE(by_id->uses_prompt_id());
+  EXPECT_FALSE(inline_text->uses_prompt_id());
+  const Latent x = test_latent(4, 6);
+  Conditioning cond;
+  cond.prompt = "A cow. Orthographic camera.";
+  cond.depth = test_depth(32, 48);
+  const std::unique_ptr<VelocityModel> a = by_id->velocity({});
+  const std::unique_ptr<VelocityModel> b = inline_text->velocity({});
+  for (double sigma : {0.9, 0.3})
+    EXPECT_EQ(a->velocity(x, sigma, cond), b->velocity(x, sigma, cond));
+  const RemoteCallStats sa = by_id->stats();
+  const RemoteCallStats sb = inline_text->stats();
+  EXPECT_EQ(sa.text_calls, 1);
+  EXPECT_EQ(sa.velocity_calls, 2);
+  EXPECT_EQ(sa.prompt_reencodes, 0);
+  const std::int64_t embeddings = std::int64_t{512} * 4096 * 4 + 768 * 4 + 512 * 3 * 4;
+  EXPECT_EQ(sb.request_bytes_last - sa.request_bytes_last, embeddings - (64 + 4));
+}
+
+// A worker that no longer holds the id (its cache evicted it) answers 410: the client encodes the
+// prompt again, transparently, and the run goes on by id.
+TEST_F(RemoteWorkerTest, AnEvictedPromptIsEncodedAgain) {
+  const WorkerProcess small({"--prompt-cache", "1"});
+  const std::unique_ptr<RemoteModels> m = connect(small);
+  const std::unique_ptr<VelocityModel> v = m->velocity({});
+  const std::unique_ptr<RemoteModels> ref = connect(small, true, /*inline_text=*/true);
+  const std::unique_ptr<VelocityModel> r = ref->velocity({});
+  const Latent x = test_latent(2, 2);
+  Conditioning a, b;
+  a.prompt = "first";
+  b.prompt = "second";
+  a.depth = b.depth = test_depth(16, 16);
+  EXPECT_EQ(v->velocity(x, 0.5, a), r->velocity(x, 0.5, a));
+  EXPECT_EQ(v->velocity(x, 0.5, b), r->velocity(x, 0.5, b));  // evicts "first"
+  EXPECT_EQ(v->velocity(x, 0.5, a), r->velocity(x, 0.5, a));  // 410, encoded again
+  const RemoteCallStats st = m->stats();
+  EXPECT_EQ(st.prompt_reencodes, 1);
+  EXPECT_EQ(st.text_calls, 3);
+  EXPECT_TRUE(m->uses_prompt_id());
+}
+
+// A worker that never keeps the ids (a text model elsewhere; here a cache of size 0): after one
+// re-encode the client sends the embeddings with every call, with the same values.
+TEST_F(RemoteWorkerTest, AWorkerWithoutAPromptCacheGetsTheEmbeddings) {
+  const WorkerProcess none({"--prompt-cache", "0"});
+  const std::unique_ptr<RemoteModels> m = connect(none);
+  const std::unique_ptr<RemoteModels> ref = connect(none, true, /*inline_text=*/true);
+  const Latent x = test_latent(2, 2);
+  Conditioning cond;
+  cond.prompt = "cow";
+  cond.depth = test_depth(16, 16);
+  EXPECT_EQ(m->velocity({})->velocity(x, 0.5, cond), ref->velocity({})->velocity(x, 0.5, cond));
+  EXPECT_EQ(m->velocity({})->velocity(x, 0.4, cond), ref->velocity({})->velocity(x, 0.4, cond));
+  EXPECT_FALSE(m->uses_prompt_id());
+  EXPECT_EQ(m->stats().prompt_reencodes, 1);
+}
+
+// Answers that break the contract are refused with the endpoint, the model and what is wrong.
+TEST_F(RemoteWorkerTest, BadAnswersAreRefused) {
+  for (const char* mode : {"shape", "dtype", "nan", "500"}) {
+    const WorkerProcess faulty({"--fault", std::string("flux_velocity:0:") + mode});
+    const std::unique_ptr<RemoteModels> m = connect(faulty);
+    Conditioning cond;
+    cond.depth = test_depth(16, 16);
+    try {
+      (void)m->velocity({})->velocity(test_latent(2, 2), 0.5, cond);
+      ADD_FAILURE() << mode << ": no error";
+    } catch (const BackendError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("flux_velocity"), std::string::npos) << what;
+      EXPECT_NE(what.find(faulty.endpoint()), std::string::npos) << what;
+      const char* needle = std::string(mode) == "shape"   ? "shape"
+                           : std::string(mode) == "dtype" ? "INT32"
+                           : std::string(mode) == "nan"   ? "non-finite"
+                                                          : "500";
+      EXPECT_NE(what.find(needle), std::string::npos) << mode << ": " << what;
+    }
+  }
+}
+
 TEST_F(RemoteWorkerTest, AMissingModelIsReportedByName) {
   RemoteOptions options;
   options.client.endpoint = worker_->endpoint();
   options.client.retries = 0;
   options.names.normals = "marigold_missing";
   try {
-    (void)make_remote_parts(options, RemoteExemplars{});
+    (void)RemoteModels(options);
     FAIL() << "expected BackendError";
   } catch (const BackendError& e) {
     EXPECT_NE(std::string(e.what()).find("marigold_missing"), std::string::npos) << e.what();

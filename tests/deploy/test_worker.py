@@ -4,6 +4,8 @@ stand-in models, whose closed-form outputs (standin.py docstring) are recomputed
 independently. Plain python3 + numpy; run directly or through CTest."""
 
 import filecmp
+import hashlib
+import http.client
 import json
 import math
 import os
@@ -108,11 +110,13 @@ class WorkerTest(unittest.TestCase):
                                 [("image", "FP32", [1, 3, -1, -1])]),
             "flux_text_encode": ([("prompt", "BYTES", [1])],
                                  [("prompt_embeds", "FP32", [1, 512, 4096]),
-                                  ("pooled_prompt_embeds", "FP32", [1, 768])]),
+                                  ("pooled_prompt_embeds", "FP32", [1, 768]),
+                                  ("prompt_id", "BYTES", [1])]),
             "flux_velocity": ([("hidden_states", "FP32", [1, -1, 128]),
                                ("timestep", "FP32", [1]), ("guidance", "FP32", [1]),
                                ("encoder_hidden_states", "FP32", [1, 512, 4096]),
                                ("pooled_projections", "FP32", [1, 768]),
+                               ("prompt_id", "BYTES", [1]),
                                ("img_ids", "FP32", [-1, 3]), ("txt_ids", "FP32", [512, 3])],
                               [("velocity", "FP32", [1, -1, 64])]),
             "normals": ([("image", "FP32", [1, 3, -1, -1]),
@@ -178,6 +182,9 @@ class WorkerTest(unittest.TestCase):
         self.assertEqual(float(np.abs(embeds[0, len(prompt):]).max()), 0.0)
         want = raw.mean() / 255 * np.arange(1, 769) / 768
         np.testing.assert_allclose(pooled[0], want, atol=1e-7)
+        # The id names the prompt: its SHA-256.
+        self.assertEqual(out["prompt_id"].reshape(-1)[0].decode(),
+                         hashlib.sha256(prompt).hexdigest())
         # JSON prompt, only the pooled output asked for.
         status, response = infer_json(self.conn, "flux_text_encode",
                                       {"prompt": np.array([prompt], dtype=object)},
@@ -533,6 +540,151 @@ class OfflineTest(unittest.TestCase):
         np.testing.assert_array_equal(view[0, :, 0, 0], [1.0, 0.0, 0.0])
         np.testing.assert_allclose(view[0, :, 0, 1], [-0.6, 0.0, 0.8], atol=1e-7)
         np.testing.assert_array_equal(model[0, 0, 0, 0], -1.0)  # input untouched
+
+
+class PromptCacheRecordFaultTest(unittest.TestCase):
+    """Issue 14: prompt ids instead of embeddings, the --record log, --fault injection and the
+    sphere normals modes of the stand-in."""
+
+    @staticmethod
+    def encode_prompt(conn, prompt, outputs=None):
+        status, response = infer_json(conn, "flux_text_encode",
+                                      {"prompt": np.array([prompt], dtype=object)},
+                                      outputs=outputs, datatypes={"prompt": "BYTES"})
+        return status, response
+
+    @staticmethod
+    def velocity_by_id(conn, inputs, pid):
+        sent = {k: v for k, v in inputs.items()
+                if k not in ("encoder_hidden_states", "pooled_projections", "txt_ids")}
+        sent["prompt_id"] = np.array([pid.encode()], dtype=object)
+        return infer_binary(conn, "flux_velocity", sent, {"prompt_id": "BYTES"})
+
+    def text_inputs(self, conn, prompt):
+        status, response = infer_binary(conn, "flux_text_encode",
+                                        {"prompt": np.array([prompt], dtype=object)},
+                                        {"prompt": "BYTES"})
+        self.assertEqual(status, 200, response)
+        return response
+
+    def test_velocity_by_prompt_id_equals_inline_embeddings(self):
+        worker = WorkerProcess("--stand-in-text-shape", "6x5", "--stand-in-pooled", "4")
+        try:
+            conn = worker.connect()
+            text = self.text_inputs(conn, b"a cow")
+            pid = text["prompt_id"].reshape(-1)[0].decode()
+            inputs, _, _ = WorkerTest.velocity_inputs(None, 4, 6, 0.4, length=6, width=5,
+                                                       pooled=4)
+            inputs["encoder_hidden_states"] = text["prompt_embeds"]
+            inputs["pooled_projections"] = text["pooled_prompt_embeds"]
+            status, inline = infer_binary(conn, "flux_velocity", inputs)
+            self.assertEqual(status, 200, inline)
+            status, by_id = self.velocity_by_id(conn, inputs, pid)
+            self.assertEqual(status, 200, by_id)
+            np.testing.assert_array_equal(by_id["velocity"], inline["velocity"])
+            # An id the worker never gave: 410, naming it and what to do.
+            status, error = self.velocity_by_id(conn, inputs, "0" * 64)
+            self.assertEqual(status, 410)
+            self.assertIn("not cached", error["error"])
+            # Both forms at once are refused.
+            both = dict(inputs)
+            both["prompt_id"] = np.array([pid.encode()], dtype=object)
+            status, error = infer_binary(conn, "flux_velocity", both, {"prompt_id": "BYTES"})
+            self.assertEqual(status, 400)
+            conn.close()
+        finally:
+            worker.close()
+
+    def test_prompt_cache_evicts_the_least_recently_used(self):
+        worker = WorkerProcess("--stand-in-text-shape", "6x5", "--stand-in-pooled", "4",
+                               "--prompt-cache", "1")
+        try:
+            conn = worker.connect()
+            inputs, _, _ = WorkerTest.velocity_inputs(None, 2, 2, 0.4, length=6, width=5,
+                                                       pooled=4)
+            first = self.text_inputs(conn, b"first")["prompt_id"].reshape(-1)[0].decode()
+            self.assertEqual(self.velocity_by_id(conn, inputs, first)[0], 200)
+            second = self.text_inputs(conn, b"second")["prompt_id"].reshape(-1)[0].decode()
+            self.assertEqual(self.velocity_by_id(conn, inputs, second)[0], 200)
+            self.assertEqual(self.velocity_by_id(conn, inputs, first)[0], 410)
+            conn.close()
+        finally:
+            worker.close()
+
+    def test_record_logs_every_velocity_call_and_its_control(self):
+        with tempfile.TemporaryDirectory() as folder:
+            worker = WorkerProcess("--stand-in-text-shape", "6x5", "--stand-in-pooled", "4",
+                                   "--record", folder)
+            try:
+                conn = worker.connect()
+                inputs, _, ctrl = WorkerTest.velocity_inputs(None, 4, 6, 0.3, length=6, width=5,
+                                                              pooled=4)
+                for _ in range(2):
+                    self.assertEqual(infer_binary(conn, "flux_velocity", inputs)[0], 200)
+                conn.close()
+            finally:
+                worker.close()
+            with open(os.path.join(folder, "velocity.jsonl")) as log:
+                lines = [json.loads(line) for line in log]
+            self.assertEqual([e["call"] for e in lines], [1, 2])
+            self.assertEqual(lines[0]["tokens"], 6)
+            self.assertAlmostEqual(lines[0]["sigma"], 0.3, places=6)
+            raw = np.ascontiguousarray(pack(ctrl)[0], dtype="<f4").tobytes()
+            self.assertEqual(lines[0]["control"], hashlib.sha256(raw).hexdigest())
+            stored = os.path.join(folder, f"control_{lines[0]['control'][:16]}.f32")
+            np.testing.assert_array_equal(np.fromfile(stored, "<f4"), pack(ctrl)[0].reshape(-1))
+
+    def test_faults_answer_as_injected(self):
+        inputs = {"image": np.zeros((1, 3, 8, 8), np.float32)}
+        for mode, check in (("503", lambda st, out: st == 503),
+                            ("500", lambda st, out: st == 500),
+                            ("shape", lambda st, out: st == 200 and out["latent"].shape[-1] == 0),
+                            ("dtype", lambda st, out: st == 200 and
+                             out["latent"].dtype == np.int32),
+                            ("nan", lambda st, out: st == 200 and
+                             np.isnan(out["latent"]).all())):
+            worker = WorkerProcess("--fault", f"flux_vae_encode:1:{mode}:1")
+            try:
+                conn = worker.connect()
+                self.assertEqual(infer_binary(conn, "flux_vae_encode", inputs)[0], 200)
+                status, out = infer_binary(conn, "flux_vae_encode", inputs)
+                self.assertTrue(check(status, out), f"{mode}: {status} {out}")
+                # COUNT 1: the call after is answered normally again.
+                self.assertEqual(infer_binary(conn, "flux_vae_encode", inputs)[0], 200)
+                conn.close()
+            finally:
+                worker.close()
+        # exit: the worker process dies on the faulty call.
+        worker = WorkerProcess("--fault", "flux_vae_encode:0:exit")
+        try:
+            conn = worker.connect()
+            with self.assertRaises((ConnectionError, http.client.HTTPException, OSError)):
+                infer_binary(conn, "flux_vae_encode", inputs)
+            self.assertEqual(worker.proc.wait(timeout=10), 3)
+        finally:
+            worker.close()
+
+    def test_sphere_normals_modes(self):
+        h = w = 32
+        yy, xx = np.mgrid[0:h, 0:w]
+        fg = (((xx + 0.5 - 16) ** 2 + (yy + 0.5 - 16) ** 2) <= 12 ** 2).astype(np.float32)
+        inputs = {"image": np.full((1, 3, h, w), 0.5, np.float32), "foreground": fg[None, None]}
+        for mode, sx, sy in (("sphere", 1, 1), ("sphere-flip-x", -1, 1), ("sphere-flip-y", 1, -1)):
+            worker = WorkerProcess("--stand-in-normals", mode)
+            try:
+                conn = worker.connect()
+                status, out = infer_binary(conn, "normals", inputs)
+                conn.close()
+            finally:
+                worker.close()
+            self.assertEqual(status, 200)
+            n = out["normals"][0]
+            # Right of the centre the sphere faces right, above it faces up (y up).
+            self.assertGreater(sx * n[0, 16, 26], 0.6)
+            self.assertGreater(sy * n[1, 6, 16], 0.6)
+            self.assertGreater(n[2, 16, 16], 0.99)
+            np.testing.assert_allclose(np.linalg.norm(n[:, fg > 0.5], axis=0), 1.0, atol=1e-5)
+            np.testing.assert_array_equal(n[:, 0, 0], [0.0, 0.0, 1.0])
 
 
 if __name__ == "__main__":

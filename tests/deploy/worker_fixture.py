@@ -122,8 +122,17 @@ def decode_binary_response(headers, data):
     result = {}
     for out in response["outputs"]:
         size = out["parameters"]["binary_data_size"]
-        result[out["name"]] = np.frombuffer(data[offset:offset + size], dtype="<f4").reshape(
-            out["shape"])
+        raw = data[offset:offset + size]
+        if out["datatype"] == "BYTES":
+            items, at = [], 0
+            while at < len(raw):
+                (n,) = struct.unpack_from("<I", raw, at)
+                items.append(bytes(raw[at + 4:at + 4 + n]))
+                at += 4 + n
+            result[out["name"]] = np.array(items, dtype=object).reshape(out["shape"])
+        else:
+            dtype = {"FP32": "<f4", "INT32": "<i4"}[out["datatype"]]
+            result[out["name"]] = np.frombuffer(raw, dtype=dtype).reshape(out["shape"])
         offset += size
     assert offset == len(data), "binary response has unclaimed bytes"
     return result

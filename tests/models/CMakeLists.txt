@@ -4,9 +4,6 @@ e3d_add_test(test_models
 e3d_add_test(test_patch_prior
   SOURCES patch_prior_test.cpp
   LIBS elevate3d_models OpenMP::OpenMP_CXX)
-e3d_add_test(test_registry
-  SOURCES registry_test.cpp
-  LIBS elevate3d_backends)
 e3d_add_test(test_luminance_relief
   SOURCES luminance_relief_test.cpp
   LIBS elevate3d_models elevate3d_render elevate3d_geometry)
@@ -17,4 +14,4 @@ e3d_add_test(test_remote_protocol
   LIBS elevate3d_remote)
 e3d_add_test(test_remote_server
   SOURCES remote_server_test.cpp
-  LIBS elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)
+  LIBS elevate3d_serve elevate3d_backends PkgConfig::HTTPLIB Threads::Threads)

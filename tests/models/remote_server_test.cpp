@@ -15,13 +15,16 @@
 #include <thread>
 #include <vector>
 
+// Eigen (through backends/) before cpp-httplib: OpenSSL's headers, which httplib pulls in,
+// define macros that break Eigen's templates when they come first.
+#include "backends/registry.hpp"
+
 #include <httplib.h>
 
 #include "core/error.hpp"
 #include "diffusion/sampler.hpp"
 #include "models/luminance_relief.hpp"
 #include "models/pixel_codec.hpp"
-#include "models/registry.hpp"
 #include "models/remote/client.hpp"
 #include "models/remote/contract.hpp"
 #include "models/remote/protocol.hpp"
@@ -30,6 +33,12 @@
 
 namespace e3d {
 namespace {
+
+ViewContext view_of(const Image& im) {
+  ViewContext v;
+  v.image = im;
+  return v;
+}
 
 Image texture(int h, int w, double phase) {
   Image im(h, w, 3);
@@ -207,30 +216,31 @@ TEST_F(Serve, BadRequestsGet4xxAndTheServerKeepsServing) {
 TEST_F(Serve, RemoteModelsEqualTheInProcessBuiltins) {
   const Image im = texture(32, 48, 0.0);
   BackendConfig local_cfg;
-  local_cfg.self_exemplar_source = im;
   local_cfg.exemplars = {texture(24, 24, 1.0), texture(24, 24, 2.0)};
-  const Backend local = make_backend("builtin", local_cfg);
+  const std::unique_ptr<Backend> local = make_backend("builtin", local_cfg);
   BackendConfig rc = remote_config();
-  rc.self_exemplar_source = im;
   rc.exemplars = local_cfg.exemplars;
-  const Backend remote = make_backend("remote", rc);
-  EXPECT_EQ(remote.codec->downsampling_factor(), 1);
-  EXPECT_EQ(remote.codec->channels(), 3);
-  EXPECT_EQ(remote.defaults.strength, builtin_sampler_defaults().strength);
-  EXPECT_EQ(remote.defaults.time_shift, false);
+  const std::unique_ptr<Backend> remote = make_backend("remote", rc);
+  EXPECT_EQ(remote->codec().downsampling_factor(), 1);
+  EXPECT_EQ(remote->codec().channels(), 3);
+  EXPECT_EQ(remote->sampler_defaults().strength, builtin_sampler_defaults().strength);
+  EXPECT_EQ(remote->sampler_defaults().time_shift, false);
+  const std::unique_ptr<VelocityModel> lv = local->velocity_for(view_of(im));
+  const std::unique_ptr<VelocityModel> rv = remote->velocity_for(view_of(im));
 
-  const Latent zl = local.codec->encode(im);
-  const Latent zr = remote.codec->encode(im);
+  const Latent zl = local->codec().encode(im);
+  const Latent zr = remote->codec().encode(im);
   EXPECT_LE(max_abs_diff(zl.data(), zr.data()), 1e-6f);
-  EXPECT_LE(max_abs_diff(local.codec->decode(zl).data(), remote.codec->decode(zl).data()), 1e-6f);
+  EXPECT_LE(max_abs_diff(local->codec().decode(zl).data(), remote->codec().decode(zl).data()),
+            1e-6f);
 
   for (double sigma : {0.9, 0.4, 0.05}) {
     Latent x = zl;
     for (std::size_t i = 0; i < x.size(); ++i) {
       x.data()[i] = static_cast<float>((1 - sigma) * x.data()[i] + sigma * std::sin(17.0 * i));
     }
-    const Latent vl = local.velocity->velocity(x, sigma, {});
-    const Latent vr = remote.velocity->velocity(x, sigma, {});
+    const Latent vl = lv->velocity(x, sigma, {});
+    const Latent vr = rv->velocity(x, sigma, {});
     ASSERT_TRUE(same_shape(vl, vr));
     // σ travels as FP32 (contract); the rest is bit-exact.
     EXPECT_LE(max_abs_diff(vl.data(), vr.data()), 1e-5f) << "sigma " << sigma;
@@ -240,10 +250,9 @@ TEST_F(Serve, RemoteModelsEqualTheInProcessBuiltins) {
   for (int y = 4; y < 28; ++y) {
     for (int x = 6; x < 40; ++x) fg.at(y, x) = 1.0f;
   }
-  ASSERT_NE(remote.normals, nullptr);
-  EXPECT_EQ(
-      max_abs_diff(local.normals->predict(im, fg).data(), remote.normals->predict(im, fg).data()),
-      0.0f);
+  EXPECT_EQ(max_abs_diff(local->predict_normals(im, fg, view_of(im)).data(),
+                         remote->predict_normals(im, fg, view_of(im)).data()),
+            0.0f);
 }
 
 TEST_F(Serve, SamplerRunRemoteEqualsInProcess) {
@@ -258,18 +267,15 @@ TEST_F(Serve, SamplerRunRemoteEqualsInProcess) {
     for (int x = 4; x < 24; ++x) mask.at(y, x) = 1.0f;
   }
   in.mask = mask;
-  BackendConfig lc;
-  lc.self_exemplar_source = im;
-  const Backend local = make_backend("builtin", lc);
+  const std::unique_ptr<Backend> local = make_backend("builtin", {});
   BackendConfig rc = remote_config();
-  rc.self_exemplar_source = im;
   rc.remote.client.binary = false;  // the JSON form must be just as exact
-  const Backend remote = make_backend("remote", rc);
-  SamplerOptions o = local.defaults;
+  const std::unique_ptr<Backend> remote = make_backend("remote", rc);
+  SamplerOptions o = local->sampler_defaults();
   o.steps = 10;
   o.seed = 11;
-  const SampleResult a = sample(*local.codec, *local.velocity, in, o);
-  const SampleResult b = sample(*remote.codec, *remote.velocity, in, o);
+  const SampleResult a = sample(local->codec(), *local->velocity_for(view_of(im)), in, o);
+  const SampleResult b = sample(remote->codec(), *remote->velocity_for(view_of(im)), in, o);
   const float d = max_abs_diff(a.image.data(), b.image.data());
   std::printf("sampler run, JSON form: max |remote - in-process| = %g\n", d);
   EXPECT_LE(d, 1e-5f);
@@ -279,23 +285,21 @@ TEST_F(Serve, SamplerRunRemoteEqualsInProcess) {
 
 TEST_F(Serve, ConcurrentRequestsGiveTheSerialResults) {
   const Image im = texture(32, 32, 0.0);
-  BackendConfig rc = remote_config();
-  rc.self_exemplar_source = im;
-  const Backend remote = make_backend("remote", rc);
-  BackendConfig rc2 = remote_config();
-  rc2.self_exemplar_source = texture(32, 32, 3.0);  // a second prior, concurrently
-  const Backend remote2 = make_backend("remote", rc2);
-  const Latent z = remote.codec->encode(im);
+  const std::unique_ptr<Backend> remote = make_backend("remote", remote_config());
+  const std::unique_ptr<VelocityModel> v1 = remote->velocity_for(view_of(im));
+  // A second prior, concurrently, on the same connection.
+  const std::unique_ptr<VelocityModel> v2 = remote->velocity_for(view_of(texture(32, 32, 3.0)));
+  const Latent z = remote->codec().encode(im);
   std::vector<Latent> serial;
   for (int i = 0; i < 4; ++i) {
-    const VelocityModel& m = i % 2 ? *remote2.velocity : *remote.velocity;
+    const VelocityModel& m = i % 2 ? *v2 : *v1;
     serial.push_back(m.velocity(z, 0.2 + 0.15 * i, {}));
   }
   std::vector<Latent> parallel(4);
   std::vector<std::thread> threads;
   for (int i = 0; i < 4; ++i) {
     threads.emplace_back([&, i] {
-      const VelocityModel& m = i % 2 ? *remote2.velocity : *remote.velocity;
+      const VelocityModel& m = i % 2 ? *v2 : *v1;
       parallel[i] = m.velocity(z, 0.2 + 0.15 * i, {});
     });
   }
@@ -305,7 +309,6 @@ TEST_F(Serve, ConcurrentRequestsGiveTheSerialResults) {
 
 TEST_F(Serve, ClientChecksTheDownsampleAndBadOptions) {
   BackendConfig rc = remote_config();
-  rc.self_exemplar_source = texture(32, 32, 0.0);
   rc.working_downsample = 2;
   try {
     (void)make_backend("remote", rc);
@@ -569,12 +572,18 @@ TEST(RemoteClient, FluxContractPackingControlTextAndIds) {
   BackendConfig c;
   c.remote.client.endpoint = "http://127.0.0.1:" + std::to_string(flux.server.port);
   c.remote.names.normals.clear();  // this stand-in serves no normals
-  const Backend b = make_backend("remote", c);
-  EXPECT_EQ(b.codec->downsampling_factor(), 8);
-  EXPECT_EQ(b.codec->channels(), 16);
-  EXPECT_EQ(b.normals, nullptr);
-  EXPECT_EQ(b.defaults.strength, SamplerOptions{}.strength);  // not the builtin: paper defaults
-  EXPECT_TRUE(b.defaults.time_shift);
+  const std::unique_ptr<Backend> b = make_backend("remote", c);
+  EXPECT_EQ(b->codec().downsampling_factor(), 8);
+  EXPECT_EQ(b->codec().channels(), 16);
+  EXPECT_TRUE(b->takes_depth_control());
+  // Not the builtin: the paper's sampler defaults.
+  EXPECT_EQ(b->sampler_defaults().strength, SamplerOptions{}.strength);
+  EXPECT_TRUE(b->sampler_defaults().time_shift);
+  // No normals model named: the geometry step is refused with what to do.
+  EXPECT_THROW(
+      (void)b->predict_normals(Image(32, 48, 3), Image(32, 48, 1, 1.0f), view_of(Image(32, 48, 3))),
+      InputError);
+  const std::unique_ptr<VelocityModel> bv = b->velocity_for(view_of(Image(32, 48, 3)));
 
   Latent x(4, 6, 16);
   for (std::size_t i = 0; i < x.size(); ++i) x.data()[i] = std::sin(0.3f * static_cast<float>(i));
@@ -585,8 +594,8 @@ TEST(RemoteClient, FluxContractPackingControlTextAndIds) {
   Conditioning cond;
   cond.prompt = "a cow";
   cond.depth = depth;
-  const Latent v1 = b.velocity->velocity(x, 0.75, cond);
-  const Latent v2 = b.velocity->velocity(x, 0.5, cond);
+  const Latent v1 = bv->velocity(x, 0.75, cond);
+  const Latent v2 = bv->velocity(x, 0.5, cond);
   // The stand-in returns −(the noisy half of hidden_states): unpacking inverts packing.
   for (std::size_t i = 0; i < x.size(); ++i) ASSERT_EQ(v2.data()[i], -x.data()[i]) << i;
   EXPECT_EQ(v1, v2);
@@ -619,7 +628,7 @@ TEST(RemoteClient, FluxContractPackingControlTextAndIds) {
   // No depth: refused, naming the model.
   Conditioning none;
   try {
-    (void)b.velocity->velocity(x, 0.5, none);
+    (void)bv->velocity(x, 0.5, none);
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("depth"), std::string::npos) << e.what();

@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "core/error.hpp"
-#include "models/registry.hpp"
+#include "models/builtin_prior.hpp"
 
 namespace e3d {
 namespace {
@@ -41,7 +41,8 @@ TEST(Config, DefaultsAreDesignValues) {
   EXPECT_EQ(config_value(c, "texture.unrefined_weight"), "1e-08");
   EXPECT_EQ(config_value(c, "sampler.strength"), "backend");
   EXPECT_EQ(config_value(c, "run.resolution"), "512");
-  // The builtin.* keys start at the built-in backend's own patch options (models/registry.hpp).
+  // The builtin.* keys start at the built-in backend's own patch options
+  // (models/builtin_prior.hpp).
   const PatchPriorOptions builtin = builtin_patch_defaults();
   EXPECT_EQ(builtin.aggregation, PatchAggregation::tent);
   EXPECT_EQ(config_value(c, "builtin.patch_aggregation"), "tent");

@@ -37,8 +37,9 @@ def tensor_block(kind, specs):
     entries = []
     for spec in specs:
         dims = ", ".join(str(d) for d in spec.shape)
+        optional = "\n    optional: true" if getattr(spec, "optional", False) else ""
         entries.append(f"  {{\n    name: \"{spec.name}\"\n    data_type: "
-                       f"{TRITON_TYPES[spec.datatype]}\n    dims: [ {dims} ]\n  }}")
+                       f"{TRITON_TYPES[spec.datatype]}\n    dims: [ {dims} ]{optional}\n  }}")
     return f"{kind} [\n" + ",\n".join(entries) + "\n]\n"
 
 

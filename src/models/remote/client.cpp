@@ -126,8 +126,9 @@ bool OipClient::ready() const {
 oip::ModelMetadata OipClient::metadata(const std::string& model) const {
   const Reply r = send("GET", "/v2/models/" + model, model, nullptr);
   if (r.status != 200) {
-    throw BackendError(where(model) + ": metadata request answered HTTP " +
-                       std::to_string(r.status) + ": " + oip::decode_error(r.body));
+    throw RemoteStatusError(r.status, where(model) + ": metadata request answered HTTP " +
+                                          std::to_string(r.status) + ": " +
+                                          oip::decode_error(r.body));
   }
   try {
     return oip::decode_metadata(r.body);
@@ -144,8 +145,9 @@ oip::InferResponse OipClient::infer(const std::string& model, oip::InferRequest 
   const oip::WireMessage body = oip::encode_request(req, options_.binary);
   const Reply r = send("POST", "/v2/models/" + model + "/infer", model, &body);
   if (r.status != 200) {
-    throw BackendError(where(model) + ": inference answered HTTP " + std::to_string(r.status) +
-                       ": " + oip::decode_error(r.body));
+    throw RemoteStatusError(r.status, where(model) + ": inference answered HTTP " +
+                                          std::to_string(r.status) + ": " +
+                                          oip::decode_error(r.body));
   }
   try {
     return oip::decode_response(r.body, r.json_size);

@@ -15,9 +15,23 @@
 #include <optional>
 #include <string>
 
+#include "core/error.hpp"
 #include "models/remote/protocol.hpp"
 
 namespace e3d {
+
+// A server's answer other than 200 to a metadata or inference call (after the retries), with its
+// HTTP status, so that a caller can act on a status the contract gives a meaning (410: a prompt id
+// the worker no longer holds, contract.hpp).
+class RemoteStatusError : public BackendError {
+ public:
+  RemoteStatusError(int status, const std::string& message)
+      : BackendError(message), status_(status) {}
+  [[nodiscard]] int status() const { return status_; }
+
+ private:
+  int status_;
+};
 
 struct RemoteClientOptions {
   // "http://host:port" (a trailing slash and a path prefix are allowed: "http://h:8000/oip").
@@ -39,9 +53,11 @@ class OipClient {
 
   // GET /v2/health/ready: true on 200. Never throws for a down server (returns false).
   [[nodiscard]] bool ready() const;
-  // GET /v2/models/{name}. Throws BackendError (unknown model: the server's 404 message).
+  // GET /v2/models/{name}. Throws RemoteStatusError for an answer other than 200 (unknown model:
+  // the server's 404 message), BackendError when no answer came.
   [[nodiscard]] oip::ModelMetadata metadata(const std::string& model) const;
-  // POST /v2/models/{name}/infer. Throws BackendError.
+  // POST /v2/models/{name}/infer. Throws RemoteStatusError for an answer other than 200,
+  // BackendError when no answer came or it cannot be decoded.
   // The request is taken by value (move it in): the binary flags are set on it without copying
   // its tensors.
   [[nodiscard]] oip::InferResponse infer(const std::string& model, oip::InferRequest request) const;

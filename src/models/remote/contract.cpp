@@ -27,8 +27,9 @@ bool client_can_send(ModelRole role, const std::string& name) {
     case ModelRole::text_encode:
       return name == kPrompt;
     case ModelRole::velocity:
-      for (const char* n : {kHiddenStates, kTimestep, kGuidance, kEncoderHiddenStates,
-                            kPooledProjections, kImgIds, kTxtIds, kExemplar, kSelfExemplar}) {
+      for (const char* n :
+           {kHiddenStates, kTimestep, kGuidance, kEncoderHiddenStates, kPooledProjections, kImgIds,
+            kTxtIds, kExemplar, kSelfExemplar, kPromptId}) {
         if (name == n) return true;
       }
       return false;
@@ -58,7 +59,8 @@ std::vector<oip::TensorMetadata> contract_inputs(ModelRole role) {
               fp32(kImgIds, {-1, 3}),
               fp32(kTxtIds, {-1, 3}, true),
               fp32(kExemplar, {-1, 3, -1, -1}, true),
-              fp32(kSelfExemplar, {1, 3, -1, -1}, true)};
+              fp32(kSelfExemplar, {1, 3, -1, -1}, true),
+              {kPromptId, DataType::bytes, {1}, true}};
     case ModelRole::normals:
       return {fp32(kImage, {1, 3, -1, -1}), fp32(kForeground, {1, 1, -1, -1})};
   }

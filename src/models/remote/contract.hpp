@@ -11,7 +11,9 @@
 //   flux_vae_decode   in  latent  FP32 [1,C,h,w] (diffusion space) → out image FP32 [1,3,H,W]
 //                                 in [−1,1].
 //   flux_text_encode  in  prompt  BYTES [1] → out prompt_embeds FP32 [1,L,D] (T5; FLUX L = 512,
-//                                 D = 4096) and pooled_prompt_embeds FP32 [1,P] (CLIP; P = 768).
+//                                 D = 4096) and pooled_prompt_embeds FP32 [1,P] (CLIP; P = 768);
+//                                 optionally prompt_id BYTES [1]: the worker keeps the two
+//                                 embeddings under that id for its velocity model (issue 14).
 //   flux_velocity     in  hidden_states          FP32 [1,N,K]: the latent 2×2-packed into
 //                                 N = (h/2)(w/2) tokens of 4C values (pack_latent below); for
 //                                 FLUX.1-Depth-dev the packed control latent (the depth image
@@ -21,6 +23,10 @@
 //                         guidance               FP32 [1] (authors: 10)
 //                         encoder_hidden_states  FP32 [1,L,D]
 //                         pooled_projections     FP32 [1,P]
+//                         prompt_id (optional)   BYTES [1]: instead of the two embeddings (and
+//                                 txt_ids), the id flux_text_encode returned; a worker that no
+//                                 longer holds it answers HTTP 410 (kPromptNotCachedStatus), and
+//                                 the client encodes the prompt again
 //                         img_ids                FP32 [N,3] = (0, i, j) per token (image_ids)
 //                         txt_ids                FP32 [L,3] zeros
 //                         exemplar (builtin, optional)      FP32 [B,3,He,We] in [0,1]: images
@@ -86,6 +92,10 @@ inline constexpr const char* kSelfExemplar = "self_exemplar";
 inline constexpr const char* kVelocity = "velocity";
 inline constexpr const char* kForeground = "foreground";
 inline constexpr const char* kNormals = "normals";
+inline constexpr const char* kPromptId = "prompt_id";
+// The HTTP status of a velocity call naming a prompt id the worker does not hold (evicted from
+// its cache, or never encoded there).
+inline constexpr int kPromptNotCachedStatus = 410;
 }  // namespace contract
 
 // The roles of the five models.

@@ -1,7 +1,11 @@
 #include "models/remote/remote_backend.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <map>
 #include <mutex>
 #include <utility>
 
@@ -16,25 +20,42 @@ using oip::InferResponse;
 using oip::ModelMetadata;
 using oip::Tensor;
 
-const oip::TensorMetadata* declared(const ModelMetadata& m, const char* name) {
-  for (const oip::TensorMetadata& t : m.inputs) {
+const oip::TensorMetadata* declared(const std::vector<oip::TensorMetadata>& list,
+                                    const char* name) {
+  for (const oip::TensorMetadata& t : list) {
     if (t.name == name) return &t;
   }
   return nullptr;
 }
 
-// The output `name` of a response, with the expected rank; BackendError otherwise.
-const Tensor& output(const InferResponse& r, const char* name, std::size_t rank,
-                     const std::string& where) {
+const oip::TensorMetadata* declared(const ModelMetadata& m, const char* name) {
+  return declared(m.inputs, name);
+}
+
+// The output `name` of a response: present, of rank `rank`, a float datatype (FP32 as the
+// contract says; FP16 is converted), returned as finite float32 values. BackendError otherwise.
+std::vector<float> float_output(const InferResponse& r, const char* name, std::size_t rank,
+                                const std::string& where, std::vector<std::int64_t>* shape) {
   const Tensor* t = oip::find_tensor(r.outputs, name);
   if (t == nullptr) throw BackendError(where + ": the response has no output '" + name + "'");
-  if (t->shape.size() != rank || t->datatype == oip::DataType::bytes) {
+  if (t->shape.size() != rank ||
+      (t->datatype != oip::DataType::fp32 && t->datatype != oip::DataType::fp16)) {
     throw BackendError(where + ": output '" + std::string(name) + "' has shape " +
                        oip::shape_text(t->shape) + " (" +
                        std::string(oip::datatype_name(t->datatype)) +
                        "), the contract wants rank " + std::to_string(rank) + " FP32");
   }
-  return *t;
+  std::vector<float> values = oip::to_float(*t);
+  const auto bad =
+      std::find_if(values.begin(), values.end(), [](float v) { return !std::isfinite(v); });
+  if (bad != values.end()) {
+    throw BackendError(where + ": output '" + std::string(name) + "' holds a non-finite value (" +
+                       std::to_string(*bad) + " at element " +
+                       std::to_string(bad - values.begin()) + " of " +
+                       std::to_string(values.size()) + ")");
+  }
+  *shape = t->shape;
+  return values;
 }
 
 InferRequest request_for(std::vector<Tensor> inputs, std::vector<const char*> outputs) {
@@ -55,96 +76,144 @@ std::uint64_t content_hash(std::span<const float> data, int h, int w) {
   return x;
 }
 
-struct Session {
+std::string shape_expected(std::initializer_list<std::int64_t> dims) {
+  const std::vector<std::int64_t> v(dims);
+  return oip::shape_text(v);
+}
+
+}  // namespace
+
+struct RemoteModels::Session {
   std::shared_ptr<const OipClient> client;
   RemoteOptions options;
-  ModelMetadata encode_meta, decode_meta, velocity_meta, normals_meta;
-  std::optional<ModelMetadata> text_meta;
+  ModelMetadata encode_meta, decode_meta, velocity_meta;
+  std::optional<ModelMetadata> text_meta, normals_meta;
   int factor = 8;
   int channels = 16;
+  bool control = false;
+  bool prompt_id = false;  // velocity takes prompt_id and the text model gives one
+
+  // Caches and counters, shared by every velocity model of the session.
+  mutable std::mutex mutex;
+  mutable std::optional<std::pair<std::uint64_t, std::vector<float>>> control_cache;
+  // Per prompt: the worker's id, and the embeddings once they were needed inline.
+  struct Text {
+    std::string id;
+    std::optional<std::pair<Tensor, Tensor>> embeddings;
+  };
+  mutable std::map<std::string, Text> text_cache;
+  mutable bool inline_text = false;  // the worker did not know its own ids: send embeddings
+  mutable RemoteCallStats stats;
+
+  [[nodiscard]] Latent encode(const Image& rgb) const;
+  [[nodiscard]] Image decode(const Latent& latent) const;
+  [[nodiscard]] std::string encode_prompt_id(const std::string& prompt) const;
+  [[nodiscard]] std::pair<Tensor, Tensor> encode_prompt_embeddings(const std::string& prompt) const;
 };
+
+Latent RemoteModels::Session::encode(const Image& rgb) const {
+  const std::string& model = options.names.vae_encode;
+  if (rgb.channels() != 3) throw InputError("remote codec: encode takes an H×W×3 image");
+  if (rgb.height() % factor != 0 || rgb.width() % factor != 0) {
+    throw InputError("remote codec: image " + std::to_string(rgb.width()) + "×" +
+                     std::to_string(rgb.height()) + " is not a multiple of the factor " +
+                     std::to_string(factor));
+  }
+  // Contract: the encoder takes [−1, 1].
+  const std::vector<float> x = image_to_nchw(rgb, 2.0f, -1.0f);
+  const InferResponse r = client->infer(
+      model, request_for({oip::fp32_tensor(contract::kImage, {1, 3, rgb.height(), rgb.width()}, x)},
+                         {contract::kLatent}));
+  const std::string where = client->where(model);
+  std::vector<std::int64_t> shape;
+  const std::vector<float> v = float_output(r, contract::kLatent, 4, where, &shape);
+  const std::int64_t h = rgb.height() / factor;
+  const std::int64_t w = rgb.width() / factor;
+  if (shape[0] != 1 || shape[1] != channels || shape[2] != h || shape[3] != w) {
+    throw BackendError(where + ": latent of shape " + oip::shape_text(shape) + " for a " +
+                       std::to_string(rgb.width()) + "×" + std::to_string(rgb.height()) +
+                       " image; expected " + shape_expected({1, channels, h, w}));
+  }
+  return nchw_to_latent(v, static_cast<int>(h), static_cast<int>(w), channels);
+}
+
+Image RemoteModels::Session::decode(const Latent& latent) const {
+  const std::string& model = options.names.vae_decode;
+  if (latent.channels() != channels) {
+    throw InputError("remote codec: latent has " + std::to_string(latent.channels()) +
+                     " channels, the served codec " + std::to_string(channels));
+  }
+  const InferResponse r = client->infer(
+      model, request_for({oip::fp32_tensor(contract::kLatent,
+                                           {1, latent.channels(), latent.height(), latent.width()},
+                                           latent_to_nchw(latent))},
+                         {contract::kImage}));
+  const std::string where = client->where(model);
+  std::vector<std::int64_t> shape;
+  const std::vector<float> v = float_output(r, contract::kImage, 4, where, &shape);
+  const std::int64_t h = static_cast<std::int64_t>(latent.height()) * factor;
+  const std::int64_t w = static_cast<std::int64_t>(latent.width()) * factor;
+  if (shape[0] != 1 || shape[1] != 3 || shape[2] != h || shape[3] != w) {
+    throw BackendError(where + ": image of shape " + oip::shape_text(shape) + "; expected " +
+                       shape_expected({1, 3, h, w}));
+  }
+  Image im = nchw_to_image(v, static_cast<int>(h), static_cast<int>(w), 3, 2.0f, -1.0f);
+  for (float& x : im.data()) x = std::clamp(x, 0.0f, 1.0f);
+  return im;
+}
+
+// The worker's id of `prompt`: the text model encodes it and keeps the embeddings (caller holds
+// the mutex).
+std::string RemoteModels::Session::encode_prompt_id(const std::string& prompt) const {
+  const std::string& model = options.names.text_encode;
+  const std::string where = client->where(model);
+  ++stats.text_calls;
+  const InferResponse r = client->infer(
+      model, request_for({oip::bytes_tensor(contract::kPrompt, {prompt})}, {contract::kPromptId}));
+  const Tensor* t = oip::find_tensor(r.outputs, contract::kPromptId);
+  if (t == nullptr || t->datatype != oip::DataType::bytes || t->strings.size() != 1 ||
+      t->strings[0].empty()) {
+    throw BackendError(where + ": the answer has no BYTES [1] output '" +
+                       std::string(contract::kPromptId) + "'");
+  }
+  return t->strings[0];
+}
+
+// prompt_embeds and pooled_projections of a prompt, from the text model (caller holds the mutex).
+std::pair<Tensor, Tensor> RemoteModels::Session::encode_prompt_embeddings(
+    const std::string& prompt) const {
+  const std::string& model = options.names.text_encode;
+  const std::string where = client->where(model);
+  ++stats.text_calls;
+  const InferResponse r =
+      client->infer(model, request_for({oip::bytes_tensor(contract::kPrompt, {prompt})},
+                                       {contract::kPromptEmbeds, contract::kPooledEmbeds}));
+  std::vector<std::int64_t> es, ps;
+  const std::vector<float> e = float_output(r, contract::kPromptEmbeds, 3, where, &es);
+  const std::vector<float> p = float_output(r, contract::kPooledEmbeds, 2, where, &ps);
+  return {oip::fp32_tensor(contract::kEncoderHiddenStates, es, e),
+          oip::fp32_tensor(contract::kPooledProjections, ps, p)};
+}
+
+namespace {
 
 class RemoteCodec final : public LatentCodec {
  public:
-  explicit RemoteCodec(std::shared_ptr<const Session> s) : s_(std::move(s)) {}
-
-  Latent encode(const Image& rgb) const override {
-    const std::string& model = s_->options.names.vae_encode;
-    if (rgb.channels() != 3) throw InputError("remote codec: encode takes an H×W×3 image");
-    const int f = s_->factor;
-    if (rgb.height() % f != 0 || rgb.width() % f != 0) {
-      throw InputError("remote codec: image " + std::to_string(rgb.width()) + "×" +
-                       std::to_string(rgb.height()) + " is not a multiple of the factor " +
-                       std::to_string(f));
-    }
-    // Contract: the encoder takes [−1, 1].
-    const std::vector<float> x = image_to_nchw(rgb, 2.0f, -1.0f);
-    const InferResponse r = s_->client->infer(
-        model,
-        request_for({oip::fp32_tensor(contract::kImage, {1, 3, rgb.height(), rgb.width()}, x)},
-                    {contract::kLatent}));
-    const std::string where = s_->client->where(model);
-    const Tensor& t = output(r, contract::kLatent, 4, where);
-    const std::int64_t h = rgb.height() / f;
-    const std::int64_t w = rgb.width() / f;
-    if (t.shape[0] != 1 || t.shape[1] != s_->channels || t.shape[2] != h || t.shape[3] != w) {
-      throw BackendError(where + ": latent of shape " + oip::shape_text(t.shape) + " for a " +
-                         std::to_string(rgb.width()) + "×" + std::to_string(rgb.height()) +
-                         " image; expected [1, " + std::to_string(s_->channels) + ", " +
-                         std::to_string(h) + ", " + std::to_string(w) + "]");
-    }
-    return nchw_to_latent(oip::to_float(t), static_cast<int>(h), static_cast<int>(w), s_->channels);
-  }
-
-  Image decode(const Latent& latent) const override {
-    const std::string& model = s_->options.names.vae_decode;
-    if (latent.channels() != s_->channels) {
-      throw InputError("remote codec: latent has " + std::to_string(latent.channels()) +
-                       " channels, the served codec " + std::to_string(s_->channels));
-    }
-    const InferResponse r = s_->client->infer(
-        model,
-        request_for({oip::fp32_tensor(contract::kLatent,
-                                      {1, latent.channels(), latent.height(), latent.width()},
-                                      latent_to_nchw(latent))},
-                    {contract::kImage}));
-    const std::string where = s_->client->where(model);
-    const Tensor& t = output(r, contract::kImage, 4, where);
-    const std::int64_t h = static_cast<std::int64_t>(latent.height()) * s_->factor;
-    const std::int64_t w = static_cast<std::int64_t>(latent.width()) * s_->factor;
-    if (t.shape[0] != 1 || t.shape[1] != 3 || t.shape[2] != h || t.shape[3] != w) {
-      throw BackendError(where + ": image of shape " + oip::shape_text(t.shape) +
-                         "; expected [1, 3, " + std::to_string(h) + ", " + std::to_string(w) + "]");
-    }
-    Image im =
-        nchw_to_image(oip::to_float(t), static_cast<int>(h), static_cast<int>(w), 3, 2.0f, -1.0f);
-    for (float& v : im.data()) v = std::clamp(v, 0.0f, 1.0f);
-    return im;
-  }
-
+  explicit RemoteCodec(std::shared_ptr<const RemoteModels::Session> s) : s_(std::move(s)) {}
+  Latent encode(const Image& rgb) const override { return s_->encode(rgb); }
+  Image decode(const Latent& latent) const override { return s_->decode(latent); }
   int downsampling_factor() const override { return s_->factor; }
   int channels() const override { return s_->channels; }
 
  private:
-  std::shared_ptr<const Session> s_;
+  std::shared_ptr<const RemoteModels::Session> s_;
 };
 
 class RemoteVelocity final : public VelocityModel {
  public:
-  RemoteVelocity(std::shared_ptr<const Session> s, const RemoteExemplars& ex)
-      : s_(std::move(s)), codec_(s_) {
+  RemoteVelocity(std::shared_ptr<const RemoteModels::Session> s, const RemoteExemplars& ex)
+      : s_(std::move(s)) {
     const ModelMetadata& m = s_->velocity_meta;
-    const oip::TensorMetadata* hs = declared(m, contract::kHiddenStates);
-    const std::int64_t k = hs != nullptr ? hs->shape[2] : -1;
-    const std::int64_t c4 = 4 * static_cast<std::int64_t>(s_->channels);
-    if (k == 2 * c4) {
-      control_ = true;
-    } else if (k != -1 && k != c4) {
-      throw BackendError(s_->client->where(s_->options.names.velocity) +
-                         ": hidden_states declare K = " + std::to_string(k) + ", the codec's " +
-                         std::to_string(s_->channels) + " channels give 4C = " +
-                         std::to_string(c4) + " (or 8C with depth control)");
-    }
     if (declared(m, contract::kExemplar) != nullptr && !ex.exemplars.empty()) {
       const int h = ex.exemplars.front().height();
       const int w = ex.exemplars.front().width();
@@ -184,11 +253,11 @@ class RemoteVelocity final : public VelocityModel {
     const std::int64_t n = static_cast<std::int64_t>(x_t.height() / 2) * (x_t.width() / 2);
     std::vector<float> tokens = pack_latent(x_t);
     std::int64_t k = c4;
-    if (control_) {
+    if (s_->control) {
       if (!cond.depth) {
         throw InputError(where + " takes depth control (K = 8C) but the call has no depth image");
       }
-      const std::vector<float>& ctl = control_tokens(*cond.depth, x_t);
+      const std::vector<float> ctl = control_tokens(*cond.depth, x_t);
       std::vector<float> both(static_cast<std::size_t>(n) * 2 * c4);
       for (std::int64_t t = 0; t < n; ++t) {
         std::copy_n(tokens.data() + t * c4, c4, both.data() + t * 2 * c4);
@@ -209,87 +278,123 @@ class RemoteVelocity final : public VelocityModel {
       in.push_back(
           oip::fp32_tensor(contract::kImgIds, {n, 3}, image_ids(x_t.height(), x_t.width())));
     }
-    if (declared(m, contract::kEncoderHiddenStates) != nullptr ||
-        declared(m, contract::kPooledProjections) != nullptr) {
-      const auto [embeds, pooled] = text(cond.prompt);  // a copy: the cache may change
+    if (exemplar_) in.push_back(*exemplar_);
+    if (self_exemplar_) in.push_back(*self_exemplar_);
+    const bool text = declared(m, contract::kEncoderHiddenStates) != nullptr ||
+                      declared(m, contract::kPooledProjections) != nullptr;
+    if (!text && declared(m, contract::kTxtIds) != nullptr) {
+      throw BackendError(where + " declares txt_ids without encoder_hidden_states");
+    }
+
+    const InferResponse r = [&] {
+      if (!text) return call(model, std::move(in));
+      // By prompt id while the worker keeps the embeddings; a 410 (the id is gone) re-encodes
+      // once, and a worker that still does not know it gets the embeddings inline from then on.
+      for (int attempt = 0; attempt < 2 && by_id(); ++attempt) {
+        std::vector<Tensor> with = in;
+        with.push_back(oip::bytes_tensor(contract::kPromptId, {prompt_id(cond.prompt)}));
+        try {
+          return call(model, std::move(with));
+        } catch (const RemoteStatusError& e) {
+          if (e.status() != contract::kPromptNotCachedStatus) throw;
+          std::lock_guard lock(s_->mutex);
+          s_->text_cache.erase(cond.prompt);
+          if (attempt == 0) {
+            ++s_->stats.prompt_reencodes;
+            spdlog::info("{}: the worker no longer holds the prompt; encoding it again", where);
+          } else {
+            spdlog::warn(
+                "{}: the worker does not keep the prompt ids its text model gives "
+                "(a text model on another worker?); sending the embeddings with every "
+                "call",
+                where);
+            s_->inline_text = true;
+          }
+        }
+      }
+      const auto [embeds, pooled] = embeddings(cond.prompt);
       if (declared(m, contract::kEncoderHiddenStates) != nullptr) in.push_back(embeds);
       if (declared(m, contract::kPooledProjections) != nullptr) in.push_back(pooled);
       if (declared(m, contract::kTxtIds) != nullptr) {
         const auto len = static_cast<int>(embeds.shape[1]);
         in.push_back(oip::fp32_tensor(contract::kTxtIds, {len, 3}, text_ids(len)));
       }
-    } else if (declared(m, contract::kTxtIds) != nullptr) {
-      throw BackendError(where + " declares txt_ids without encoder_hidden_states");
+      return call(model, std::move(in));
+    }();
+    std::vector<std::int64_t> shape;
+    const std::vector<float> v = float_output(r, contract::kVelocity, 3, where, &shape);
+    if (shape[0] != 1 || shape[1] != n || shape[2] != c4) {
+      throw BackendError(where + ": velocity of shape " + oip::shape_text(shape) + "; expected " +
+                         shape_expected({1, n, c4}));
     }
-    if (exemplar_) in.push_back(*exemplar_);
-    if (self_exemplar_) in.push_back(*self_exemplar_);
-    const InferResponse r =
-        s_->client->infer(model, request_for(std::move(in), {contract::kVelocity}));
-    const Tensor& v = output(r, contract::kVelocity, 3, where);
-    if (v.shape[0] != 1 || v.shape[1] != n || v.shape[2] != c4) {
-      throw BackendError(where + ": velocity of shape " + oip::shape_text(v.shape) +
-                         "; expected [1, " + std::to_string(n) + ", " + std::to_string(c4) + "]");
-    }
-    return unpack_latent(oip::to_float(v), x_t.height(), x_t.width(), x_t.channels());
+    return unpack_latent(v, x_t.height(), x_t.width(), x_t.channels());
   }
 
  private:
-  // The packed control latent of a depth image, cached by content (one depth per view).
-  const std::vector<float>& control_tokens(const Image& depth, const Latent& x_t) const {
-    const std::uint64_t h = content_hash(depth.data(), depth.height(), depth.width());
-    std::lock_guard lock(mutex_);
-    if (!control_cache_ || control_cache_->first != h) {
-      const Latent z = codec_.encode(depth_control_image(depth));
-      if (!same_shape(z, x_t)) {
-        throw InputError("remote velocity: the depth image encodes to " +
-                         std::to_string(z.width()) + "×" + std::to_string(z.height()) +
-                         ", the latent is " + std::to_string(x_t.width()) + "×" +
-                         std::to_string(x_t.height()));
+  InferResponse call(const std::string& model, std::vector<Tensor> in) const {
+    InferRequest req = request_for(std::move(in), {contract::kVelocity});
+    {
+      std::lock_guard lock(s_->mutex);
+      ++s_->stats.velocity_calls;
+      std::int64_t bytes = 0;
+      for (const Tensor& t : req.inputs) {
+        bytes += static_cast<std::int64_t>(t.raw.size());
+        for (const std::string& x : t.strings) bytes += static_cast<std::int64_t>(x.size()) + 4;
       }
-      control_cache_ = std::make_pair(h, pack_latent(z));
+      s_->stats.request_bytes_last = bytes;
     }
-    return control_cache_->second;
+    return s_->client->infer(model, std::move(req));
   }
 
-  // prompt_embeds and pooled_projections of a prompt, from the text model; cached per prompt.
-  std::pair<Tensor, Tensor> text(const std::string& prompt) const {
-    std::lock_guard lock(mutex_);
-    if (text_cache_ && text_prompt_ == prompt) return *text_cache_;
+  bool by_id() const {
+    std::lock_guard lock(s_->mutex);
+    return s_->prompt_id && !s_->inline_text && !s_->options.inline_prompt_embeddings;
+  }
+
+  std::string prompt_id(const std::string& prompt) const {
+    std::lock_guard lock(s_->mutex);
+    RemoteModels::Session::Text& t = s_->text_cache[prompt];
+    if (t.id.empty()) t.id = s_->encode_prompt_id(prompt);
+    return t.id;
+  }
+
+  std::pair<Tensor, Tensor> embeddings(const std::string& prompt) const {
+    std::lock_guard lock(s_->mutex);
     if (!s_->text_meta) {
       throw BackendError(s_->client->where(s_->options.names.velocity) +
                          " takes text embeddings but no text model is configured");
     }
-    const std::string& model = s_->options.names.text_encode;
-    const std::string where = s_->client->where(model);
-    const InferResponse r =
-        s_->client->infer(model, request_for({oip::bytes_tensor(contract::kPrompt, {prompt})},
-                                             {contract::kPromptEmbeds, contract::kPooledEmbeds}));
-    Tensor e = output(r, contract::kPromptEmbeds, 3, where);
-    Tensor p = output(r, contract::kPooledEmbeds, 2, where);
-    e.name = contract::kEncoderHiddenStates;
-    p.name = contract::kPooledProjections;
-    if (e.datatype != oip::DataType::fp32) e = oip::fp32_tensor(e.name, e.shape, oip::to_float(e));
-    if (p.datatype != oip::DataType::fp32) p = oip::fp32_tensor(p.name, p.shape, oip::to_float(p));
-    text_prompt_ = prompt;
-    text_cache_ = std::make_pair(std::move(e), std::move(p));
-    return *text_cache_;
+    RemoteModels::Session::Text& t = s_->text_cache[prompt];
+    if (!t.embeddings) t.embeddings = s_->encode_prompt_embeddings(prompt);
+    return *t.embeddings;  // a copy: the cache may change
   }
 
-  std::shared_ptr<const Session> s_;
-  RemoteCodec codec_;
-  bool control_ = false;
+  // The packed control latent of a depth image, cached by content (one depth per view).
+  std::vector<float> control_tokens(const Image& depth, const Latent& x_t) const {
+    const std::uint64_t h = content_hash(depth.data(), depth.height(), depth.width());
+    {
+      std::lock_guard lock(s_->mutex);
+      if (s_->control_cache && s_->control_cache->first == h) return s_->control_cache->second;
+    }
+    const Latent z = s_->encode(depth_control_image(depth));
+    if (!same_shape(z, x_t)) {
+      throw InputError("remote velocity: the depth image encodes to " + std::to_string(z.width()) +
+                       "×" + std::to_string(z.height()) + ", the latent is " +
+                       std::to_string(x_t.width()) + "×" + std::to_string(x_t.height()));
+    }
+    std::lock_guard lock(s_->mutex);
+    s_->control_cache = std::make_pair(h, pack_latent(z));
+    return s_->control_cache->second;
+  }
+
+  std::shared_ptr<const RemoteModels::Session> s_;
   std::optional<Tensor> exemplar_;
   std::optional<Tensor> self_exemplar_;
-  // Caches; the sampler calls one instance from one thread, the mutex covers any other use.
-  mutable std::mutex mutex_;
-  mutable std::optional<std::pair<std::uint64_t, std::vector<float>>> control_cache_;
-  mutable std::string text_prompt_;
-  mutable std::optional<std::pair<Tensor, Tensor>> text_cache_;
 };
 
 class RemoteNormals final : public NormalPredictor {
  public:
-  explicit RemoteNormals(std::shared_ptr<const Session> s) : s_(std::move(s)) {}
+  explicit RemoteNormals(std::shared_ptr<const RemoteModels::Session> s) : s_(std::move(s)) {}
 
   Image predict(const Image& rgb, const Image& foreground) const override {
     const std::string& model = s_->options.names.normals;
@@ -306,21 +411,22 @@ class RemoteNormals final : public NormalPredictor {
                             oip::fp32_tensor(contract::kForeground, {1, 1, h, w},
                                              image_to_nchw(foreground))},
                            {contract::kNormals}));
-    const Tensor& t = output(r, contract::kNormals, 4, where);
-    if (t.shape[0] != 1 || t.shape[1] != 3 || t.shape[2] != h || t.shape[3] != w) {
-      throw BackendError(where + ": normals of shape " + oip::shape_text(t.shape) +
-                         "; expected [1, 3, " + std::to_string(h) + ", " + std::to_string(w) + "]");
+    std::vector<std::int64_t> shape;
+    const std::vector<float> v = float_output(r, contract::kNormals, 4, where, &shape);
+    if (shape[0] != 1 || shape[1] != 3 || shape[2] != h || shape[3] != w) {
+      throw BackendError(where + ": normals of shape " + oip::shape_text(shape) + "; expected " +
+                         shape_expected({1, 3, h, w}));
     }
-    return nchw_to_image(oip::to_float(t), h, w, 3);
+    return nchw_to_image(v, h, w, 3);
   }
 
  private:
-  std::shared_ptr<const Session> s_;
+  std::shared_ptr<const RemoteModels::Session> s_;
 };
 
 }  // namespace
 
-RemoteParts make_remote_parts(const RemoteOptions& options, const RemoteExemplars& exemplars) {
+RemoteModels::RemoteModels(const RemoteOptions& options) {
   if (options.client.endpoint.empty()) {
     throw InputError(
         "the remote backend needs an endpoint (--endpoint http://HOST:PORT or "
@@ -342,26 +448,71 @@ RemoteParts make_remote_parts(const RemoteOptions& options, const RemoteExemplar
   s->velocity_meta = fetch(n.velocity, ModelRole::velocity);
   s->factor = s->encode_meta.downsampling_factor.value_or(options.default_downsample);
   if (s->factor < 1) throw BackendError(c.where(n.vae_encode) + ": downsampling factor < 1");
-  const std::int64_t ch = s->encode_meta.outputs.empty() ? -1 : [&] {
-    for (const auto& o : s->encode_meta.outputs) {
-      if (o.name == contract::kLatent) return o.shape[1];
-    }
-    return std::int64_t{-1};
-  }();
+  std::int64_t ch = -1;
+  for (const auto& o : s->encode_meta.outputs) {
+    if (o.name == contract::kLatent) ch = o.shape[1];
+  }
   s->channels = ch > 0 ? static_cast<int>(ch) : 16;
   const ModelMetadata& vm = s->velocity_meta;
+  const oip::TensorMetadata* hs = declared(vm, contract::kHiddenStates);
+  const std::int64_t k = hs != nullptr ? hs->shape[2] : -1;
+  const std::int64_t c4 = 4 * static_cast<std::int64_t>(s->channels);
+  if (k == 2 * c4) {
+    s->control = true;
+  } else if (k != -1 && k != c4) {
+    throw BackendError(c.where(n.velocity) + ": hidden_states declare K = " + std::to_string(k) +
+                       ", the codec's " + std::to_string(s->channels) +
+                       " channels give 4C = " + std::to_string(c4) + " (or 8C with depth control)");
+  }
   if (declared(vm, contract::kEncoderHiddenStates) != nullptr ||
       declared(vm, contract::kPooledProjections) != nullptr) {
     s->text_meta = fetch(n.text_encode, ModelRole::text_encode);
+    s->prompt_id = declared(vm, contract::kPromptId) != nullptr &&
+                   declared(s->text_meta->outputs, contract::kPromptId) != nullptr;
   }
   if (!n.normals.empty()) s->normals_meta = fetch(n.normals, ModelRole::normals);
+  s_ = s;
+  codec_ = std::make_unique<RemoteCodec>(s);
+  if (!n.normals.empty()) normals_ = std::make_unique<RemoteNormals>(s);
+}
 
-  RemoteParts parts;
-  parts.codec = std::make_unique<RemoteCodec>(s);
-  parts.velocity = std::make_unique<RemoteVelocity>(s, exemplars);
-  if (!n.normals.empty()) parts.normals = std::make_unique<RemoteNormals>(s);
-  parts.velocity_platform = vm.platform;
-  return parts;
+RemoteModels::~RemoteModels() = default;
+
+const LatentCodec& RemoteModels::codec() const { return *codec_; }
+
+std::unique_ptr<VelocityModel> RemoteModels::velocity(const RemoteExemplars& exemplars) const {
+  return std::make_unique<RemoteVelocity>(s_, exemplars);
+}
+
+const NormalPredictor* RemoteModels::normals() const { return normals_.get(); }
+const std::string& RemoteModels::velocity_platform() const { return s_->velocity_meta.platform; }
+bool RemoteModels::takes_depth_control() const { return s_->control; }
+bool RemoteModels::uses_prompt_id() const {
+  std::lock_guard lock(s_->mutex);
+  return s_->prompt_id && !s_->inline_text && !s_->options.inline_prompt_embeddings;
+}
+
+const oip::ModelMetadata* RemoteModels::metadata(ModelRole role) const {
+  switch (role) {
+    case ModelRole::vae_encode:
+      return &s_->encode_meta;
+    case ModelRole::vae_decode:
+      return &s_->decode_meta;
+    case ModelRole::velocity:
+      return &s_->velocity_meta;
+    case ModelRole::text_encode:
+      return s_->text_meta ? &*s_->text_meta : nullptr;
+    case ModelRole::normals:
+      return s_->normals_meta ? &*s_->normals_meta : nullptr;
+  }
+  return nullptr;
+}
+
+const OipClient& RemoteModels::client() const { return *s_->client; }
+const RemoteOptions& RemoteModels::options() const { return s_->options; }
+RemoteCallStats RemoteModels::stats() const {
+  std::lock_guard lock(s_->mutex);
+  return s_->stats;
 }
 
 }  // namespace e3d

@@ -113,14 +113,14 @@ struct ModelServer::Impl {
   ServeReply route(std::string_view method, std::string_view path, std::string_view body,
                    std::optional<std::size_t> json_size) const;
   InferResponse infer(const ModelMetadata& m, const InferRequest& r) const;
-  std::shared_ptr<const Backend> prior(const Tensor* exemplar, const Tensor* self) const;
+  std::shared_ptr<const PatchPriorVelocity> prior(const Tensor* exemplar, const Tensor* self) const;
 
   const ServeOptions& options;
   PixelCodec codec;
   LuminanceReliefPredictor relief;
   std::vector<ModelMetadata> models;
   mutable std::mutex cache_mutex;
-  mutable std::list<std::pair<std::uint64_t, std::shared_ptr<const Backend>>> cache;
+  mutable std::list<std::pair<std::uint64_t, std::shared_ptr<const PatchPriorVelocity>>> cache;
   httplib::Server http;
   std::atomic<bool> run_entered{false};
   std::atomic<bool> run_exited{false};
@@ -186,8 +186,8 @@ int dim(const Tensor& t, std::size_t i) { return static_cast<int>(t.shape[i]); }
 
 }  // namespace
 
-std::shared_ptr<const Backend> ModelServer::Impl::prior(const Tensor* exemplar,
-                                                        const Tensor* self) const {
+std::shared_ptr<const PatchPriorVelocity> ModelServer::Impl::prior(const Tensor* exemplar,
+                                                                   const Tensor* self) const {
   if (exemplar == nullptr && self == nullptr) {
     throw InputError("the builtin velocity needs the images its prior is built from: give input '" +
                      std::string(contract::kExemplar) + "' or '" + contract::kSelfExemplar + "'");
@@ -203,7 +203,7 @@ std::shared_ptr<const Backend> ModelServer::Impl::prior(const Tensor* exemplar,
     }
   }
   // Built outside the lock: two identical concurrent requests may both build; both are correct.
-  BackendConfig bc;
+  PriorImages images;
   if (exemplar != nullptr) {
     const int b = dim(*exemplar, 0);
     const int h = dim(*exemplar, 2);
@@ -211,17 +211,17 @@ std::shared_ptr<const Backend> ModelServer::Impl::prior(const Tensor* exemplar,
     const std::vector<float> all = oip::to_float(*exemplar);
     const std::size_t per = static_cast<std::size_t>(3) * h * w;
     for (int i = 0; i < b; ++i) {
-      bc.exemplars.push_back(
+      images.exemplars.push_back(
           nchw_to_image(std::span<const float>(all).subspan(i * per, per), h, w, 3));
     }
   }
   if (self != nullptr) {
-    bc.self_exemplar_source = nchw_to_image(oip::to_float(*self), dim(*self, 2), dim(*self, 3), 3);
+    images.self_exemplar_source =
+        nchw_to_image(oip::to_float(*self), dim(*self, 2), dim(*self, 3), 3);
   }
-  bc.self_exemplar_factors = options.self_exemplar_factors;
-  bc.patch = options.patch;
-  bc.working_downsample = options.working_downsample;
-  auto backend = std::make_shared<const Backend>(make_backend("builtin", bc));
+  images.self_exemplar_factors = options.self_exemplar_factors;
+  std::shared_ptr<const PatchPriorVelocity> backend =
+      make_builtin_prior(codec, images, options.patch);
   std::lock_guard lock(cache_mutex);
   cache.emplace_front(key, backend);
   while (cache.size() > static_cast<std::size_t>(std::max(1, options.prior_cache)))
@@ -271,10 +271,10 @@ InferResponse ModelServer::Impl::infer(const ModelMetadata& m, const InferReques
       throw InputError("timestep must be σ in (0, 1] (the contract's convention), got " +
                        std::to_string(sigma));
     }
-    const std::shared_ptr<const Backend> b =
+    const std::shared_ptr<const PatchPriorVelocity> b =
         prior(oip::find_tensor(r.inputs, kExemplar), oip::find_tensor(r.inputs, kSelfExemplar));
     const Latent x = unpack_latent(oip::to_float(hs), h, w, 3);
-    const Latent v = b->velocity->velocity(x, sigma, Conditioning{});
+    const Latent v = b->velocity(x, sigma, Conditioning{});
     out.outputs.push_back(
         oip::fp32_tensor(kVelocity, {1, static_cast<std::int64_t>(n), 12}, pack_latent(v)));
   } else if (m.name == names.normals) {

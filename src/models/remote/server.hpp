@@ -4,11 +4,12 @@
 // against it and the CPU models can run on another machine.
 //
 //   flux_vae_encode / flux_vae_decode   PixelCodec at the working downsample (C = 3)
-//   flux_velocity                       PatchPriorVelocity built as make_backend("builtin") builds
-//                                       it, from the request's optional `exemplar` [B,3,He,We]
-//                                       and `self_exemplar` [1,3,Hs,Ws] images (at least one is
-//                                       required); inputs hidden_states [1,N,12], timestep [1],
-//                                       img_ids [N,3] (gives the latent size)
+//   flux_velocity                       PatchPriorVelocity built as the builtin backend builds it
+//                                       (models/builtin_prior.hpp), from the request's optional
+//                                       `exemplar` [B,3,He,We] and `self_exemplar` [1,3,Hs,Ws]
+//                                       images (at least one is required); inputs hidden_states
+//                                       [1,N,12], timestep [1], img_ids [N,3] (gives the latent
+//                                       size)
 //   normals                             LuminanceReliefPredictor
 // There is no text model: the built-in velocity ignores the prompt, and its metadata does not
 // declare text inputs, so the client never asks for one.
@@ -33,8 +34,8 @@
 #include <string_view>
 #include <vector>
 
+#include "models/builtin_prior.hpp"
 #include "models/patch_prior.hpp"
-#include "models/registry.hpp"
 
 namespace e3d {
 
@@ -43,7 +44,7 @@ struct ServeOptions {
   int port = 8000;                 // 0: a free port (bind() returns it)
   std::size_t max_request_bytes = std::size_t{512} << 20;
   int threads = 4;  // concurrent requests (each uses OpenMP inside)
-  // The built-in models (registry.hpp's BackendConfig, same defaults).
+  // The built-in models (the builtin backend's defaults, backends/backend.hpp).
   int working_downsample = 1;
   std::vector<int> self_exemplar_factors = {2, 4, 8};
   PatchPriorOptions patch = builtin_patch_defaults();

@@ -81,7 +81,9 @@ Command add_benchmark(CLI::App& app) {
       ->required();
   app.add_option("--variants", args->variants,
                  "Comma-separated: full, texture-only, geometry-only, sdedit-S (strength S), "
-                 "nc-sdedit (default: full,texture-only,geometry-only,sdedit-0.4,sdedit-0.8,"
+                 "nc-sdedit, and the loop's instruments identity (against the LQ), "
+                 "reference-texture, reference-geometry, reference-full (the asset's HQ as the "
+                 "oracle) (default: full,texture-only,geometry-only,sdedit-0.4,sdedit-0.8,"
                  "nc-sdedit)");
   app.add_option("--config", args->config,
                  "YAML run config (configs/default.yaml lists every key)");

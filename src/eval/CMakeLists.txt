@@ -1,5 +1,6 @@
 add_library(elevate3d_eval STATIC
   degrade.cpp
+  gap_closed.cpp
   image_metrics.cpp
 )
 target_link_libraries(elevate3d_eval

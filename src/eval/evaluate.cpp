@@ -18,7 +18,9 @@
 #include "core/contact_sheet.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
+#include "core/image_ops.hpp"
 #include "core/transform.hpp"
+#include "eval/gap_closed.hpp"
 #include "eval/plot.hpp"
 #include "render/gbuffer.hpp"
 
@@ -76,18 +78,6 @@ void check_options(const EvalOptions& o) {
     throw InputError("eval: the PSNR cap must be positive and finite");
   }
   if (o.sheet_views < 1) throw InputError("eval: the contact sheet needs at least one view");
-}
-
-// Colour render composited over white: the image a viewer sees, 3 channels.
-Image over_white(const Image& rgba) {
-  Image out(rgba.height(), rgba.width(), 3);
-  const std::span<const float> in = rgba.data();
-  const std::span<float> o = out.data();
-  for (std::size_t p = 0; p < rgba.pixel_count(); ++p) {
-    const float a = std::clamp(in[4 * p + 3], 0.0f, 1.0f);
-    for (std::size_t c = 0; c < 3; ++c) o[3 * p + c] = a * in[4 * p + c] + (1.0f - a);
-  }
-  return out;
 }
 
 // The models and the HQ in the HQ's normalized frame (see the header).
@@ -158,6 +148,7 @@ ViewResult evaluate_view(const Camera& camera, const MeshRenderer& hq,
     const Image rgb = over_white(gb.color);
     ViewMetrics m;
     m.psnr = std::min(psnr(rgb, hq_rgb, &hq_gb.foreground), options.psnr_cap);
+    m.texture_mse = std::pow(10.0, -m.psnr / 10.0);
     m.ssim = ssim(rgb, hq_rgb, &hq_gb.foreground);
     m.brisque = brisque(rgb, options.brisque_model_dir);
     m.rapsd_gap = rapsd_high_band_gap(rgb, hq_rgb);
@@ -314,12 +305,13 @@ EvalReport evaluate_models(const Mesh& hq, const std::vector<EvalModel>& models,
   report.hq_rapsd_power = mean_spectrum(hq_spectra);
   for (std::size_t i = 0; i < report.models.size(); ++i) {
     ModelMetrics& mm = report.models[i];
-    std::vector<double> psnr_v, ssim_v, brisque_v, gap_v, angle_v;
+    std::vector<double> psnr_v, mse_v, ssim_v, brisque_v, gap_v, angle_v;
     std::vector<const std::vector<double>*> spectra;
     for (const ViewResult& r : results) {
       const ViewMetrics& m = r.models[i];
       mm.per_view.push_back(m);
       psnr_v.push_back(m.psnr);
+      mse_v.push_back(m.texture_mse);
       ssim_v.push_back(m.ssim);
       brisque_v.push_back(m.brisque);
       gap_v.push_back(m.rapsd_gap);
@@ -327,11 +319,22 @@ EvalReport evaluate_models(const Mesh& hq, const std::vector<EvalModel>& models,
       spectra.push_back(&r.model_power[i]);
     }
     mm.psnr = mean_of(psnr_v);
+    mm.texture_mse = mean_of(mse_v);
     mm.ssim = mean_of(ssim_v);
     mm.brisque = mean_of(brisque_v);
     mm.rapsd_gap = mean_of(gap_v);
     mm.normal_angle_deg = mean_of(angle_v);
     mm.rapsd_power = mean_spectrum(spectra);
+  }
+  const auto lq = std::find_if(report.models.begin(), report.models.end(),
+                               [](const ModelMetrics& m) { return m.name == "LQ"; });
+  if (lq != report.models.end()) {
+    for (ModelMetrics& m : report.models) {
+      if (&m == &*lq) continue;
+      m.closed_texture_mse = gap_closed(lq->texture_mse, m.texture_mse, 0.0);
+      m.closed_chamfer_l2 = gap_closed(lq->chamfer_l2, m.chamfer_l2, 0.0);
+      m.closed_normal_angle = gap_closed(lq->normal_angle_deg, m.normal_angle_deg, 0.0);
+    }
   }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   spdlog::debug("eval: {} views in {:.2f} s", report.views.size(),
@@ -434,6 +437,7 @@ nlohmann::json to_json(const EvalReport& report) {
     nlohmann::json per_view = nlohmann::json::array();
     for (const ViewMetrics& v : m.per_view) {
       per_view.push_back({{"psnr", number(v.psnr)},
+                          {"texture_mse", number(v.texture_mse)},
                           {"ssim", number(v.ssim)},
                           {"brisque", number(v.brisque)},
                           {"rapsd_gap", number(v.rapsd_gap)},
@@ -441,6 +445,7 @@ nlohmann::json to_json(const EvalReport& report) {
     }
     models.push_back({{"name", m.name},
                       {"psnr", number(m.psnr)},
+                      {"texture_mse", number(m.texture_mse)},
                       {"ssim", number(m.ssim)},
                       {"brisque", number(m.brisque)},
                       {"rapsd_gap", number(m.rapsd_gap)},
@@ -453,6 +458,10 @@ nlohmann::json to_json(const EvalReport& report) {
                       {"normal_angle_deg", number(m.normal_angle_deg)},
                       {"box_iou", number(m.box_iou)},
                       {"seconds", number(m.seconds)},
+                      {"gap_closed",
+                       {{"texture_mse", number(m.closed_texture_mse)},
+                        {"chamfer_l2", number(m.closed_chamfer_l2)},
+                        {"normal_angle_deg", number(m.closed_normal_angle)}}},
                       {"per_view", per_view},
                       {"rapsd_power", numbers(m.rapsd_power)}});
   }
@@ -475,6 +484,23 @@ std::string format_table(const EvalReport& report) {
   }
   s << "| HQ (reference) | — | — | " << cell(report.hq_brisque, "{:.2f}")
     << " | — | — | — | — | — | — |\n\n";
+  const bool any_gap = std::any_of(report.models.begin(), report.models.end(), [](const auto& m) {
+    return m.name != "LQ" &&
+           (std::isfinite(m.closed_texture_mse) || std::isfinite(m.closed_chamfer_l2) ||
+            std::isfinite(m.closed_normal_angle));
+  });
+  if (any_gap) {
+    s << "Gap closed, LQ → HQ ((LQ − model) / (LQ − HQ): 1 reached HQ, 0 no better than LQ, "
+         "negative worse):\n\n"
+         "| Model | texture MSE | Chamfer-L2 | normal angle |\n|---|---:|---:|---:|\n";
+    for (const ModelMetrics& m : report.models) {
+      if (m.name == "LQ") continue;
+      s << "| " << m.name << " | " << cell(m.closed_texture_mse, "{:.3f}") << " | "
+        << cell(m.closed_chamfer_l2, "{:.3f}") << " | " << cell(m.closed_normal_angle, "{:.3f}")
+        << " |\n";
+    }
+    s << "\n";
+  }
   const EvalOptions& o = report.options;
   s << fmt::format(
       "{} views (Fibonacci lattice, none of the main schedule) at {}² with 2×2 supersampling; "

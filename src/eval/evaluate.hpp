@@ -20,6 +20,8 @@
 // (RGB = a·rgb + (1 − a)·1): the evaluation mask is the HQ render's foreground (pixel centres);
 //   psnr       PSNR (image_metrics.hpp, peak 1) against the HQ render over the mask, capped at
 //              EvalOptions::psnr_cap (identical renders give +inf before the cap)
+//   texture_mse  the mean squared error that PSNR reports, 10^(−psnr/10) (peak 1): the texture
+//              metric whose gap closed is reported (HQ's own is 0)
 //   ssim       SSIM (image_metrics.hpp, RGB channels averaged) against the HQ render over the mask
 //   brisque    BRISQUE of the model's whole render (no reference; lower is better)
 //   rapsd_gap  rapsd_high_band_gap(model render, HQ render), whole images (0 = same spectrum)
@@ -32,6 +34,8 @@
 //              `surface_samples` area-weighted samples of each surface, see geometry_metrics.hpp.
 // The reported texture metrics and normal_angle_deg are the means over the views of the per-view
 // values (as the paper averages per rendered image); the per-view values are kept too.
+// Gap closed (eval/gap_closed.hpp): when one of the models is named "LQ", every other model's
+// gap_closed (LQ → HQ) on texture_mse, chamfer_l2 and normal_angle_deg is reported too.
 
 #include <cmath>
 #include <cstdint>
@@ -76,6 +80,7 @@ struct EvalModel {
 // The per-view values of one model (see the definitions above).
 struct ViewMetrics {
   double psnr = 0.0;
+  double texture_mse = 0.0;
   double ssim = 0.0;
   double brisque = 0.0;
   double rapsd_gap = 0.0;
@@ -86,6 +91,7 @@ struct ModelMetrics {
   std::string name;
   // Texture: means over the views.
   double psnr = 0.0;
+  double texture_mse = 0.0;
   double ssim = 0.0;
   double brisque = 0.0;
   double rapsd_gap = 0.0;
@@ -99,6 +105,11 @@ struct ModelMetrics {
   double normal_angle_deg = 0.0;  // mean over the views
   double box_iou = 0.0;           // of the aligned bounding boxes (the overlap check)
   double seconds = std::numeric_limits<double>::quiet_NaN();  // EvalModel::seconds
+  // Gap closed LQ → HQ (NaN for LQ itself, for every model when no model is named "LQ", and
+  // where LQ equals HQ): texture_mse, chamfer_l2, normal_angle_deg.
+  double closed_texture_mse = std::numeric_limits<double>::quiet_NaN();
+  double closed_chamfer_l2 = std::numeric_limits<double>::quiet_NaN();
+  double closed_normal_angle = std::numeric_limits<double>::quiet_NaN();
   std::vector<ViewMetrics> per_view;
   std::vector<double> rapsd_power;  // RAPSD of the renders, averaged over the views (per bin)
 };

@@ -27,10 +27,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-using nlohmann::json;
 using benchmark_detail::lookup;
 using benchmark_detail::metrics_json;
 using benchmark_detail::number_or_null;
+using nlohmann::json;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr const char* kLq = "LQ";
@@ -55,7 +55,8 @@ std::string trim(const std::string& s) {
 std::string valid_variants_text() {
   std::string s;
   for (const std::string& n : default_variant_names()) s += (s.empty() ? "" : ", ") + n;
-  return s + " (sdedit-S takes any strength S in (0, 1])";
+  return s + " (sdedit-S takes any strength S in (0, 1]), and the loop's instruments identity, " +
+         "reference-texture, reference-geometry, reference-full";
 }
 
 // The inverse of benchmark_detail::number_or_null: null (or any non-number) reads as NaN.
@@ -81,6 +82,7 @@ std::optional<json> read_json_file(const fs::path& path) {
 
 std::map<std::string, double> metrics_map(const ModelMetrics& m) {
   return {{"psnr", m.psnr},
+          {"texture_mse", m.texture_mse},
           {"ssim", m.ssim},
           {"brisque", m.brisque},
           {"rapsd_gap", m.rapsd_gap},
@@ -304,7 +306,7 @@ class AssetRun {
       return false;
     }
     try {
-      const RefineConfig config = variant_config(options_.config, v);
+      const RefineConfig config = variant_config(options_.config, v, asset_.path);
       const fs::path run_dir = paths_.run_dir(v.name);
       fs::create_directories(paths_.variant_dir(v.name));
       RefineCallbacks cb;
@@ -359,7 +361,7 @@ class AssetRun {
     std::ostringstream text;
     text << in.rdbuf();
     try {
-      if (text.str() == config_to_yaml(variant_config(options_.config, v))) return;
+      if (text.str() == config_to_yaml(variant_config(options_.config, v, asset_.path))) return;
     } catch (const std::exception&) {
       return;  // an invalid combination fails the variant elsewhere
     }
@@ -433,6 +435,17 @@ class AssetRun {
         pending.clear();
       }
     }
+    // Variants measured against their own input (identity) are evaluated with the LQ as the
+    // reference, in a call of their own.
+    std::vector<std::string> against_lq;
+    for (const BenchmarkVariant& v : variants_) {
+      const auto it = std::find(pending.begin(), pending.end(), v.name);
+      if (v.against_lq && it != pending.end()) {
+        against_lq.push_back(v.name);
+        pending.erase(it);
+      }
+    }
+    evaluate_against_lq(stored, against_lq);
     std::vector<EvalModel> models;
     // The eval reports show LQ beside each variant, so LQ joins the call whenever a report is
     // written (its metrics are the same however often it is evaluated: the views and surface
@@ -481,12 +494,37 @@ class AssetRun {
     }
     for (const BenchmarkVariant& v : variants_) {
       if (const auto it = stored.find(v.name); it != stored.end()) {
-        result_.rows.push_back({asset_.name, v.name, it->second.metrics});
-        if (!std::isfinite(hq_brisque)) hq_brisque = it->second.hq_brisque;
+        result_.rows.push_back({asset_.name, v.name, it->second.metrics, v.against_lq ? kLq : kHq});
+        if (!std::isfinite(hq_brisque) && !v.against_lq) hq_brisque = it->second.hq_brisque;
       }
     }
     if (std::isfinite(hq_brisque)) {
       result_.rows.push_back({asset_.name, kHq, {{"brisque", hq_brisque}}});
+    }
+  }
+
+  // The identity variant's evaluation: its model against the LQ it was given (a faithful loop
+  // returns it: PSNR and Chamfer to the input), written like the others.
+  void evaluate_against_lq(std::map<std::string, StoredMetrics>& stored,
+                           const std::vector<std::string>& names) {
+    for (const std::string& name : names) {
+      try {
+        const EvalModel model{name, read_mesh(paths_.refined(name)), refine_seconds(name)};
+        log(name, "evaluating against LQ (the input it was given)");
+        const EvalReport report = evaluate_models(lq(), {model}, options_.eval);
+        if (options_.write_eval_reports) {
+          write_eval_report(report, lq(), {model}, paths_.eval_dir(name));
+        }
+        StoredMetrics s;
+        s.metrics = metrics_map(report.models.front());
+        fs::create_directories(paths_.metrics(name).parent_path());
+        write_metrics_file(paths_.metrics(name), asset_.name, name, s, options_.eval);
+        stored[name] = s;
+        ++result_.work.evaluated;
+        log(name, "evaluated against LQ");
+      } catch (const std::exception& e) {
+        fail(name, "evaluate", e.what());
+      }
     }
   }
 
@@ -529,6 +567,15 @@ const std::vector<std::string>& default_variant_names() {
 
 BenchmarkVariant benchmark_variant(const std::string& name) {
   if (name == "full") return {name, {}};
+  if (name == "identity") return {name, {"run.backend=identity"}, true};
+  const std::string reference = "run.reference=" + std::string(kHqPlaceholder);
+  if (name == "reference-texture") {
+    return {name, {"run.backend=reference", reference, "run.texture_only=true"}};
+  }
+  if (name == "reference-geometry") {
+    return {name, {"run.backend=reference", reference, "run.geometry_only=true"}};
+  }
+  if (name == "reference-full") return {name, {"run.backend=reference", reference}};
   if (name == "texture-only") return {name, {"run.texture_only=true"}};
   if (name == "geometry-only") return {name, {"run.geometry_only=true"}};
   if (name == "nc-sdedit") return {name, {"run.method=nc-sdedit"}};
@@ -573,9 +620,14 @@ std::vector<BenchmarkVariant> parse_variants(const std::string& list) {
   return out;
 }
 
-RefineConfig variant_config(const RefineConfig& base, const BenchmarkVariant& variant) {
+RefineConfig variant_config(const RefineConfig& base, const BenchmarkVariant& variant,
+                            const fs::path& hq) {
   RefineConfig c = base;
-  for (const std::string& o : variant.overrides) apply_override(c, o);
+  for (std::string o : variant.overrides) {
+    const std::size_t at = o.find(kHqPlaceholder);
+    if (at != std::string::npos) o.replace(at, std::string(kHqPlaceholder).size(), hq.string());
+    apply_override(c, o);
+  }
   try {
     validate_config(c);
   } catch (const InputError& e) {
@@ -694,6 +746,7 @@ BenchmarkResult run_benchmark(const fs::path& assets_dir, const fs::path& out_di
   for (const BenchmarkAsset& asset : result.assets) {
     AssetRun(asset, out_dir, options, result.variants, callbacks, result).run();
   }
+  add_gap_closed(result.rows);
   result.summary = aggregate_rows(result.rows, result.models);
   result.seconds_refine = 0.0;
   for (const BenchmarkRow& row : result.rows) {

@@ -41,11 +41,17 @@
 namespace e3d {
 
 // One refinement variant: a name and the config overrides ("key=value", config.hpp) that make it
-// from the benchmark's base configuration.
+// from the benchmark's base configuration. In an override, "{hq}" stands for the asset's HQ model
+// file (the reference backend's target). A variant evaluated against the LQ measures how much of
+// its input the loop returns (identity), and gets no gap-closed values.
 struct BenchmarkVariant {
   std::string name;
   std::vector<std::string> overrides;
+  bool against_lq = false;
 };
+
+// The stand-in for the HQ path in a variant's overrides.
+inline constexpr const char* kHqPlaceholder = "{hq}";
 
 // "full,texture-only,geometry-only,sdedit-0.4,sdedit-0.8,nc-sdedit": the variants of the paper's
 // Tables S3 (texture / geometry ablation) and 3 (sampler baselines), in that order.
@@ -57,6 +63,12 @@ struct BenchmarkVariant {
 //   geometry-only  run.geometry_only = true
 //   sdedit-S       run.method = sdedit, sampler.strength = S (S in (0, 1], e.g. 0.4 or 0.8)
 //   nc-sdedit      run.method = nc-sdedit
+// and the instruments of issue 15, which measure the loop itself (backends/backend.hpp):
+//   identity            run.backend = identity: the models say "no change"; evaluated against the
+//                       LQ it was given (a faithful loop returns it)
+//   reference-texture   run.backend = reference with the asset's HQ as run.reference, texture only
+//   reference-geometry  the same, geometry only
+//   reference-full      the same, texture and geometry
 // Throws InputError for any other name, listing the valid ones.
 [[nodiscard]] BenchmarkVariant benchmark_variant(const std::string& name);
 
@@ -64,10 +76,11 @@ struct BenchmarkVariant {
 // empty list, an unknown name (listing the valid ones) or a name given twice.
 [[nodiscard]] std::vector<BenchmarkVariant> parse_variants(const std::string& list);
 
-// `base` with the variant's overrides applied and validated (validate_config). Throws InputError
-// when the combination is invalid (e.g. --set run.texture_only=true with geometry-only).
-[[nodiscard]] RefineConfig variant_config(const RefineConfig& base,
-                                          const BenchmarkVariant& variant);
+// `base` with the variant's overrides applied ("{hq}" replaced by `hq`) and validated
+// (validate_config). Throws InputError when the combination is invalid (e.g. --set
+// run.texture_only=true with geometry-only).
+[[nodiscard]] RefineConfig variant_config(const RefineConfig& base, const BenchmarkVariant& variant,
+                                          const std::filesystem::path& hq = "HQ");
 
 struct BenchmarkAsset {
   std::string name;            // unique, usable as a folder name: "spot", "fuze", "BoxTextured"
@@ -100,6 +113,7 @@ struct BenchmarkRow {
   std::string asset;
   std::string model;  // "LQ" or a variant name
   std::map<std::string, double> metrics;
+  std::string against = "HQ";  // the model the metrics compare with: "HQ", or "LQ" (identity)
 };
 
 struct BenchmarkFailure {
@@ -149,8 +163,9 @@ struct BenchmarkColumn {
   bool scientific = false;  // printed as 1.23e-04 (distances of very different scales)
 };
 
-// PSNR, SSIM | BRISQUE, RAPSD gap | Chamfer-L2, normal consistency, F-score, normal angle |
-// refine seconds: the paper's Table 1 / S3 layout with this project's metrics (eval/evaluate.hpp).
+// PSNR, SSIM, texture MSE | BRISQUE, RAPSD gap | Chamfer-L2, normal consistency, F-score, normal
+// angle | gap closed on texture MSE, Chamfer-L2 and normal angle | refine seconds: the paper's
+// Table 1 / S3 layout with this project's metrics (eval/evaluate.hpp) and issue 15's gap closed.
 [[nodiscard]] const std::vector<BenchmarkColumn>& benchmark_metric_columns();
 
 struct BenchmarkCallbacks {
@@ -165,6 +180,11 @@ struct BenchmarkCallbacks {
 BenchmarkResult run_benchmark(const std::filesystem::path& assets_dir,
                               const std::filesystem::path& out_dir, const BenchmarkOptions& options,
                               const BenchmarkCallbacks& callbacks = {});
+
+// Adds the gap closed (eval/gap_closed.hpp) LQ → HQ of every row compared with HQ to its metrics:
+// closed_texture_mse, closed_chamfer_l2, closed_normal_angle, from the asset's LQ row (HQ's own
+// values are 0). Rows without an LQ row on their asset, and rows against LQ, get none.
+void add_gap_closed(std::vector<BenchmarkRow>& rows);
 
 // Mean ± std per model over the rows (sets result.summary from result.rows).
 [[nodiscard]] std::vector<BenchmarkAggregate> aggregate_rows(

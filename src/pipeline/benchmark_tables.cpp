@@ -2,6 +2,7 @@
 // assets, and the Markdown and JSON renderings of a BenchmarkResult. The runner that fills the
 // result is pipeline/benchmark.cpp.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -9,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "eval/gap_closed.hpp"
 #include "pipeline/benchmark.hpp"
 #include "pipeline/benchmark_detail.hpp"
 
@@ -98,8 +100,10 @@ json result_json(const BenchmarkResult& r) {
   }
   j["rows"] = json::array();
   for (const BenchmarkRow& row : r.rows) {
-    j["rows"].push_back(
-        {{"asset", row.asset}, {"model", row.model}, {"metrics", metrics_json(row.metrics)}});
+    j["rows"].push_back({{"asset", row.asset},
+                         {"model", row.model},
+                         {"against", row.against},
+                         {"metrics", metrics_json(row.metrics)}});
   }
   j["failures"] = json::array();
   for (const BenchmarkFailure& f : r.failures) {
@@ -121,15 +125,35 @@ const std::vector<BenchmarkColumn>& benchmark_metric_columns() {
   static const std::vector<BenchmarkColumn> columns{
       {"psnr", "PSNR ↑", "Full-reference", 2, false},
       {"ssim", "SSIM ↑", "Full-reference", 4, false},
+      {"texture_mse", "MSE ↓", "Full-reference", 0, true},
       {"brisque", "BRISQUE ↓", "No-reference", 2, false},
       {"rapsd_gap", "RAPSD gap ↓", "No-reference", 3, false},
       {"chamfer_l2", "Chamfer-L2 ↓", "Geometry", 0, true},
       {"normal_consistency", "NC ↑", "Geometry", 4, false},
       {"fscore", "F-score ↑", "Geometry", 4, false},
       {"normal_angle_deg", "Normal angle (°) ↓", "Geometry", 2, false},
+      {"closed_texture_mse", "MSE closed ↑", "Gap closed", 3, false},
+      {"closed_chamfer_l2", "Chamfer closed ↑", "Gap closed", 3, false},
+      {"closed_normal_angle", "Angle closed ↑", "Gap closed", 3, false},
       {"seconds", "Refine (s)", "Time", 1, false},
   };
   return columns;
+}
+
+void add_gap_closed(std::vector<BenchmarkRow>& rows) {
+  for (BenchmarkRow& row : rows) {
+    if (row.model == "LQ" || row.model == "HQ" || row.against != "HQ") continue;
+    const auto lq = std::find_if(rows.begin(), rows.end(), [&](const BenchmarkRow& r) {
+      return r.asset == row.asset && r.model == "LQ";
+    });
+    if (lq == rows.end()) continue;
+    row.metrics["closed_texture_mse"] =
+        gap_closed(lookup(lq->metrics, "texture_mse"), lookup(row.metrics, "texture_mse"), 0.0);
+    row.metrics["closed_chamfer_l2"] =
+        gap_closed(lookup(lq->metrics, "chamfer_l2"), lookup(row.metrics, "chamfer_l2"), 0.0);
+    row.metrics["closed_normal_angle"] = gap_closed(lookup(lq->metrics, "normal_angle_deg"),
+                                                    lookup(row.metrics, "normal_angle_deg"), 0.0);
+  }
 }
 
 std::vector<BenchmarkAggregate> aggregate_rows(const std::vector<BenchmarkRow>& rows,
@@ -173,11 +197,16 @@ std::string benchmark_markdown(const BenchmarkResult& r) {
   }
   md << "## Mean ± std over assets\n\n";
   md << "Sample standard deviation over the assets on which a model succeeded (n); a single asset "
-        "gives the mean alone. HQ is the reference (its BRISQUE only).\n"
+        "gives the mean alone. HQ is the reference (its BRISQUE only). Gap closed = (LQ − model) "
+        "/ (LQ − HQ): 1 reached HQ, 0 no better than LQ, negative worse; – where LQ equals HQ. "
+        "The identity variant is measured against the LQ it was given (no gap closed).\n"
      << group_line() << "\n";
   md << table_header({"Model", "n"});
   for (const BenchmarkAggregate& a : r.summary) {
-    md << "| " << a.model << " | " << a.count;
+    const bool vs_lq = std::any_of(r.variants.begin(), r.variants.end(), [&](const auto& v) {
+      return v.name == a.model && v.against_lq;
+    });
+    md << "| " << a.model << (vs_lq ? " (vs LQ)" : "") << " | " << a.count;
     for (const BenchmarkColumn& c : benchmark_metric_columns()) {
       md << " | " << format_cell(lookup(a.mean, c.key), lookup(a.stddev, c.key), c);
     }
@@ -185,7 +214,7 @@ std::string benchmark_markdown(const BenchmarkResult& r) {
   }
   md << "\n## Per asset\n\n" << table_header({"Asset", "Model"});
   for (const BenchmarkRow& row : r.rows) {
-    md << "| " << row.asset << " | " << row.model;
+    md << "| " << row.asset << " | " << row.model << (row.against == "HQ" ? "" : " (vs LQ)");
     for (const BenchmarkColumn& c : benchmark_metric_columns()) {
       md << " | " << format_number(lookup(row.metrics, c.key), c);
     }

@@ -1,5 +1,5 @@
 e3d_add_test(test_eval
-  SOURCES degrade_test.cpp
+  SOURCES degrade_test.cpp gap_closed_test.cpp
   LIBS elevate3d_eval)
 
 # On the spot example: needs the OBJ reader and the renderer.

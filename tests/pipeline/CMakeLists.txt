@@ -15,3 +15,8 @@ e3d_add_test(test_resume
 e3d_add_test(test_benchmark
   SOURCES benchmark_test.cpp
   LIBS elevate3d_pipeline elevate3d_eval elevate3d_io)
+# What the loop keeps of what the models give (issue 15): identity and reference backends on an
+# analytic textured sphere.
+e3d_add_test(test_fidelity
+  SOURCES fidelity_test.cpp
+  LIBS elevate3d_pipeline elevate3d_eval elevate3d_io opencv_core opencv_imgproc)

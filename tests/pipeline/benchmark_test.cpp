@@ -15,10 +15,10 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "../temp_dir.hpp"
 #include "core/error.hpp"
 #include "eval/degrade.hpp"
 #include "io/mesh_io.hpp"
-#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -109,6 +109,60 @@ TEST(BenchmarkVariants, DefaultNamesMapToTheirOverrides) {
   const auto custom = parse_variants(" sdedit-0.6 , full");
   ASSERT_EQ(custom.size(), 2u);
   EXPECT_DOUBLE_EQ(*variant_config(base, custom[0]).sampler.strength, 0.6);
+}
+
+// The loop's instruments (issue 15): identity against the LQ, the reference variants with the
+// asset's HQ as run.reference.
+TEST(BenchmarkVariants, InstrumentsMapToTheirBackends) {
+  const RefineConfig base;
+  const auto v = parse_variants("identity,reference-texture,reference-geometry,reference-full");
+  ASSERT_EQ(v.size(), 4u);
+  EXPECT_TRUE(v[0].against_lq);
+  EXPECT_EQ(variant_config(base, v[0]).run.backend, "identity");
+  const fs::path hq = "/data/assets/spot/spot.obj";
+  for (std::size_t i = 1; i < 4; ++i) {
+    EXPECT_FALSE(v[i].against_lq) << v[i].name;
+    const RefineConfig c = variant_config(base, v[i], hq);
+    EXPECT_EQ(c.run.backend, "reference") << v[i].name;
+    EXPECT_EQ(c.run.reference, hq.string()) << v[i].name;
+  }
+  EXPECT_TRUE(variant_config(base, v[1], hq).run.texture_only);
+  EXPECT_TRUE(variant_config(base, v[2], hq).run.geometry_only);
+  const RefineConfig full = variant_config(base, v[3], hq);
+  EXPECT_FALSE(full.run.texture_only || full.run.geometry_only);
+}
+
+// Gap-closed columns from hand-computed rows: per asset from its own LQ row; none for LQ, HQ,
+// rows against LQ, or an asset without an LQ row; NaN where LQ already equals HQ.
+TEST(BenchmarkAggregate, GapClosedColumnsFromTheAssetsLqRow) {
+  const double mse = std::pow(10.0, -2.0);  // PSNR 20 dB
+  std::vector<BenchmarkRow> rows{
+      {"a", "LQ", {{"texture_mse", mse}, {"chamfer_l2", 8e-6}, {"normal_angle_deg", 10.0}}},
+      {"a", "full", {{"texture_mse", mse / 4}, {"chamfer_l2", 1.2e-5}, {"normal_angle_deg", 5.0}}},
+      {"a", "identity", {{"texture_mse", 0.0}, {"chamfer_l2", 0.0}}, "LQ"},
+      {"b", "LQ", {{"texture_mse", 0.0}, {"chamfer_l2", 4e-6}, {"normal_angle_deg", 2.0}}},
+      {"b", "full", {{"texture_mse", 0.001}, {"chamfer_l2", 1e-6}, {"normal_angle_deg", 2.0}}},
+      {"c", "full", {{"texture_mse", 0.5}}},
+  };
+  add_gap_closed(rows);
+  EXPECT_DOUBLE_EQ(rows[1].metrics.at("closed_texture_mse"), 0.75);
+  EXPECT_DOUBLE_EQ(rows[1].metrics.at("closed_chamfer_l2"), -0.5);  // worse than LQ
+  EXPECT_DOUBLE_EQ(rows[1].metrics.at("closed_normal_angle"), 0.5);
+  EXPECT_EQ(rows[0].metrics.count("closed_texture_mse"), 0u);         // LQ itself
+  EXPECT_EQ(rows[2].metrics.count("closed_texture_mse"), 0u);         // against LQ
+  EXPECT_TRUE(std::isnan(rows[4].metrics.at("closed_texture_mse")));  // LQ = HQ: undefined
+  EXPECT_DOUBLE_EQ(rows[4].metrics.at("closed_chamfer_l2"), 0.75);
+  EXPECT_DOUBLE_EQ(rows[4].metrics.at("closed_normal_angle"), 0.0);
+  EXPECT_EQ(rows[5].metrics.count("closed_texture_mse"), 0u);  // no LQ row for asset c
+  BenchmarkResult r;
+  r.models = {"LQ", "full", "identity"};
+  r.variants = {benchmark_variant("full"), benchmark_variant("identity")};
+  r.rows = rows;
+  r.summary = aggregate_rows(rows, r.models);
+  const std::string md = benchmark_markdown(r);
+  EXPECT_NE(md.find("MSE closed ↑"), std::string::npos) << md;
+  EXPECT_NE(md.find("| identity (vs LQ) |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| a | identity (vs LQ) |"), std::string::npos) << md;
 }
 
 TEST(BenchmarkVariants, BadNamesAreRefusedWithTheValidOnes) {

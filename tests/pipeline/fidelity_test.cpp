@@ -1,0 +1,160 @@
+// The loop's transfer of what the models give (issue 15), measured with the identity and
+// reference backends (backends/backend.hpp) on an analytic fixture: a UV-textured sphere.
+//   - identity, texture only: the models say "no change", so the refined model's renders equal
+//     the input's (≥ 40 dB): projection and bake lose (almost) nothing;
+//   - reference, texture only, on a blurred copy: the renders move toward the sharp source by a
+//     clear margin, and a reference shifted by one pixel's worth does not get there — the
+//     reference is placed in the input's frame and seen from the same cameras.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <numbers>
+
+#include <opencv2/imgproc.hpp>
+
+#include "../temp_dir.hpp"
+#include "core/camera.hpp"
+#include "eval/evaluate.hpp"
+#include "io/mesh_io.hpp"
+#include "pipeline/refine.hpp"
+
+namespace e3d {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A smooth colour field on the sphere's (u, v): low frequencies only, so that 128 px views
+// resolve it; `detail` adds a finer pattern (the part a blur removes).
+Image sphere_texture(int w, int h, double detail) {
+  Image t(h, w, 4, 1.0f);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const double u = (x + 0.5) / w, v = (y + 0.5) / h;
+      const double fine =
+          detail * std::sin(2 * std::numbers::pi * 12 * u) * std::sin(2 * std::numbers::pi * 6 * v);
+      t.at(y, x, 0) = static_cast<float>(0.5 + 0.3 * std::sin(2 * std::numbers::pi * 2 * u) + fine);
+      t.at(y, x, 1) = static_cast<float>(0.5 + 0.3 * std::cos(2 * std::numbers::pi * 1.5 * v));
+      t.at(y, x, 2) =
+          static_cast<float>(0.5 + 0.2 * std::sin(2 * std::numbers::pi * (u + v)) - 0.5 * fine);
+    }
+  }
+  return t;
+}
+
+// A latitude–longitude sphere of radius 0.5 (diameter 1: the normalization is the identity)
+// with UVs (a seam at u = 0/1, separate UVs there) and `texture` as its base colour.
+Mesh textured_sphere(const Image& texture, int rings = 48, int segments = 96) {
+  Mesh m;
+  for (int i = 0; i <= rings; ++i) {
+    const double theta = std::numbers::pi * i / rings;
+    for (int j = 0; j <= segments; ++j) {
+      const double phi = 2 * std::numbers::pi * j / segments;
+      if (j < segments) {
+        m.positions.emplace_back(static_cast<float>(0.5 * std::sin(theta) * std::cos(phi)),
+                                 static_cast<float>(0.5 * std::cos(theta)),
+                                 static_cast<float>(-0.5 * std::sin(theta) * std::sin(phi)));
+      }
+      m.uvs.emplace_back(static_cast<float>(double(j) / segments),
+                         static_cast<float>(double(i) / rings));
+    }
+  }
+  auto p = [&](int i, int j) { return i * segments + (j % segments); };
+  auto t = [&](int i, int j) { return i * (segments + 1) + j; };
+  for (int i = 0; i < rings; ++i) {
+    for (int j = 0; j < segments; ++j) {
+      // Counter-clockwise seen from outside.
+      if (i > 0) {
+        m.faces.emplace_back(p(i, j), p(i + 1, j), p(i, j + 1));
+        m.uv_faces.emplace_back(t(i, j), t(i + 1, j), t(i, j + 1));
+      }
+      if (i < rings - 1) {
+        m.faces.emplace_back(p(i, j + 1), p(i + 1, j), p(i + 1, j + 1));
+        m.uv_faces.emplace_back(t(i, j + 1), t(i + 1, j), t(i + 1, j + 1));
+      }
+    }
+  }
+  Material mat;
+  mat.base_color_texture = std::make_shared<const Image>(texture);
+  m.materials.push_back(mat);
+  compute_vertex_normals(m);
+  return m;
+}
+
+Image blurred(const Image& im, double sigma) {
+  cv::Mat out;
+  cv::GaussianBlur(to_mat(im), out, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT101);
+  return from_mat(out);
+}
+
+RefineConfig identity_texture_config() {
+  RefineConfig c;
+  c.run.backend = "identity";
+  c.run.texture_only = true;
+  c.run.resolution = 128;
+  c.views.candidates = 30;
+  c.views.scoring_resolution = 64;
+  return c;
+}
+
+EvalOptions eval_options() {
+  EvalOptions o;
+  o.views = 8;
+  o.resolution = 128;
+  o.surface_samples = 2000;
+  return o;
+}
+
+TEST(Fidelity, IdentityTextureOnlyReturnsTheInput) {
+  const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "identity", false);
+  const Mesh input = textured_sphere(sphere_texture(256, 128, 0.05));
+  const RefineResult r = refine_mesh(input, identity_texture_config(), dir);
+  // Texture only keeps the input's UVs and faces.
+  ASSERT_EQ(r.mesh.faces.size(), input.faces.size());
+  const EvalReport report = evaluate_models(input, {{"identity", r.mesh, 0.0}}, eval_options());
+  const ModelMetrics& m = report.models.front();
+  std::printf("identity texture-only: PSNR %.2f dB against the input over %zu views\n", m.psnr,
+              report.views.size());
+  EXPECT_GE(m.psnr, 40.0);
+  fs::remove_all(dir);
+}
+
+TEST(Fidelity, ReferenceTextureMovesTowardTheSourceAndNeedsItAligned) {
+  const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "reference");
+  const Image sharp = sphere_texture(256, 128, 0.15);
+  const Mesh hq = textured_sphere(sharp);
+  const Mesh lq = textured_sphere(blurred(sharp, 6.0));
+  write_mesh(dir / "hq.glb", hq);
+  // One view pixel to the side: the views' zoom fits the unit-diameter sphere at 0.9 of half of
+  // 128 px, 2 · (0.5 / 0.9) / 128 world units per pixel.
+  Mesh shifted = hq;
+  const float pixel = static_cast<float>(2.0 * (0.5 / 0.9) / 128.0);
+  for (Eigen::Vector3f& p : shifted.positions) p.x() += pixel;
+  write_mesh(dir / "hq_shifted.glb", shifted);
+
+  auto refine_with = [&](const fs::path& reference, const std::string& name) {
+    RefineConfig c = identity_texture_config();
+    c.run.backend = "reference";
+    c.run.reference = reference.string();
+    return refine_mesh(lq, c, dir / name).mesh;
+  };
+  const Mesh aligned = refine_with(dir / "hq.glb", "run_aligned");
+  const Mesh off = refine_with(dir / "hq_shifted.glb", "run_shifted");
+  const EvalReport report = evaluate_models(
+      hq, {{"LQ", lq, 0.0}, {"aligned", aligned, 0.0}, {"shifted", off, 0.0}}, eval_options());
+  const double lq_psnr = report.models[0].psnr;
+  const double aligned_psnr = report.models[1].psnr;
+  const double shifted_psnr = report.models[2].psnr;
+  std::printf(
+      "reference texture-only: PSNR against HQ: LQ %.2f, refined %.2f (closed %.3f of "
+      "the MSE gap), one-pixel-shifted reference %.2f dB\n",
+      lq_psnr, aligned_psnr, report.models[1].closed_texture_mse, shifted_psnr);
+  EXPECT_GE(aligned_psnr, lq_psnr + 8.0);
+  EXPECT_GE(report.models[1].closed_texture_mse, 0.8);
+  EXPECT_LE(shifted_psnr, aligned_psnr - 4.0);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace e3d

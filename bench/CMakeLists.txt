@@ -25,6 +25,13 @@ target_link_libraries(bench_fusion PRIVATE
   elevate3d_options elevate3d_geometry elevate3d_render elevate3d_io OpenMP::OpenMP_CXX)
 target_compile_definitions(bench_fusion PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
 
+# Fusion by residual displacement (geometry/displacement.hpp): a degraded spot asked for the
+# original's normals, per view of the main schedule, seconds per sub-stage.
+add_executable(bench_displacement displacement.cpp)
+target_link_libraries(bench_displacement PRIVATE
+  elevate3d_options elevate3d_geometry elevate3d_render elevate3d_eval elevate3d_io OpenMP::OpenMP_CXX)
+target_compile_definitions(bench_displacement PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
 # UV atlas (texture/atlas.hpp): charts, LSCM, packing on 100k and 1M faces.
 add_executable(bench_atlas atlas.cpp)
 target_link_libraries(bench_atlas PRIVATE

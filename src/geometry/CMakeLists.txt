@@ -26,3 +26,15 @@ target_sources(elevate3d_geometry PRIVATE
   fusion.cpp
 )
 target_link_libraries(elevate3d_geometry PRIVATE elevate3d_render)
+# Fusion by residual displacement (DESIGN.md section 6, the default fusion): change region and
+# residual integration, welded topology, adaptive subdivision, the per-view displacement. Its
+# headers take G-buffers, hence elevate3d_render in the interface; OpenCV for the distance
+# transforms of the change region, OpenMP for the multigrid-preconditioned CG.
+target_sources(elevate3d_geometry PRIVATE
+  change_region.cpp
+  residual_integration.cpp
+  mesh_topology.cpp
+  subdivision.cpp
+  displacement.cpp
+)
+target_link_libraries(elevate3d_geometry PUBLIC elevate3d_render)

@@ -11,3 +11,6 @@ e3d_add_test(test_bini
 e3d_add_test(test_fusion
   SOURCES fusion_test.cpp
   LIBS elevate3d_geometry elevate3d_render elevate3d_io)
+e3d_add_test(test_displacement
+  SOURCES residual_integration_test.cpp subdivision_test.cpp displacement_test.cpp
+  LIBS elevate3d_geometry elevate3d_render)

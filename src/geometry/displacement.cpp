@@ -1,0 +1,554 @@
+#include "geometry/displacement.hpp"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "core/error.hpp"
+#include "geometry/change_region.hpp"
+#include "geometry/mesh_topology.hpp"
+#include "geometry/residual_integration.hpp"
+#include "geometry/subdivision.hpp"
+
+namespace e3d {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+constexpr char kMagic[8] = {'E', '3', 'D', 'D', 'I', 'S', 'P', '1'};
+
+bool layer_ok(const Image& im, int h, int w, int c) {
+  return im.height() == h && im.width() == w && im.channels() == c;
+}
+
+void check_inputs(const Mesh& mesh, const DisplacementView& view, const DisplacementState& state,
+                  const DisplacementOptions& o) {
+  const GBuffer& g = view.render;
+  const int h = g.camera.height;
+  const int w = g.camera.width;
+  if (mesh.faces.empty()) throw InputError("displace_view: the mesh has no faces");
+  if (h <= 0 || w <= 0 ||
+      g.face_id.size() != static_cast<std::size_t>(h) * static_cast<std::size_t>(w) ||
+      !layer_ok(g.depth, h, w, 1) || !layer_ok(g.foreground, h, w, 1) ||
+      !layer_ok(g.cosine, h, w, 1) || !layer_ok(g.normal, h, w, 3)) {
+    throw InputError("displace_view: the render's layers do not match its camera (" +
+                     std::to_string(w) + "×" + std::to_string(h) +
+                     "); pass a MeshRenderer G-buffer of the mesh");
+  }
+  if (!layer_ok(view.target_normals, h, w, 3) || !layer_ok(view.null_normals, h, w, 3) ||
+      !layer_ok(view.refine_mask, h, w, 1)) {
+    throw InputError(
+        "displace_view: target and null normals must be H×W×3 and the refinement mask H×W×1 of "
+        "the render's size " +
+        std::to_string(w) + "×" + std::to_string(h));
+  }
+  const auto faces = static_cast<std::int32_t>(mesh.faces.size());
+  for (const std::int32_t f : g.face_id) {
+    if (f >= faces) {
+      throw InputError("displace_view: the render holds face " + std::to_string(f) +
+                       " but the mesh has " + std::to_string(faces) +
+                       " faces; render the mesh that is displaced");
+    }
+  }
+  if (!view.far_render.face_id.empty() &&
+      (view.far_render.camera.width != w || view.far_render.camera.height != h ||
+       !layer_ok(view.far_render.position, h, w, 3))) {
+    throw InputError("displace_view: the far-side render must be of the view's size");
+  }
+  if (!state.cosine.empty() && state.cosine.size() != mesh.positions.size()) {
+    throw InputError("displace_view: the displacement state has " +
+                     std::to_string(state.cosine.size()) + " entries for " +
+                     std::to_string(mesh.positions.size()) +
+                     " positions; pass the state that came with this mesh (or an empty one)");
+  }
+  if (!(o.epsilon >= 0.0) || !(o.target_edge_pixels > 0.0) || o.max_faces < 1 ||
+      o.max_subdivision_rounds < 0 || !(o.depth_tolerance_pixels >= 0.0) ||
+      !(o.max_thickness_fraction >= 0.0 && o.max_thickness_fraction <= 1.0) ||
+      o.max_flip_halvings < 0) {
+    throw InputError(
+        "displace_view: epsilon and depth_tolerance_pixels must be ≥ 0, target_edge_pixels > 0, "
+        "max_faces ≥ 1, max_thickness_fraction in [0, 1], round and halving counts ≥ 0");
+  }
+}
+
+// Bilinear lookup of an H×W×1 pixel-centre grid at continuous pixel coordinates; 0 off the image.
+float bilinear(const Image& im, double px, double py) {
+  const double u = px - 0.5;
+  const double v = py - 0.5;
+  const int x0 = static_cast<int>(std::floor(u));
+  const int y0 = static_cast<int>(std::floor(v));
+  const double fx = u - x0;
+  const double fy = v - y0;
+  const auto at = [&](int y, int x) {
+    return (y < 0 || x < 0 || y >= im.height() || x >= im.width()) ? 0.0 : double{im.at(y, x)};
+  };
+  return static_cast<float>((1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x0 + 1)) +
+                            fy * ((1 - fx) * at(y0 + 1, x0) + fx * at(y0 + 1, x0 + 1)));
+}
+
+Eigen::Vector3d cross_of(const Mesh& m, const Eigen::Vector3i& t) {
+  const Eigen::Vector3d a = m.positions[static_cast<std::size_t>(t[0])].cast<double>();
+  const Eigen::Vector3d b = m.positions[static_cast<std::size_t>(t[1])].cast<double>();
+  const Eigen::Vector3d c = m.positions[static_cast<std::size_t>(t[2])].cast<double>();
+  return (b - a).cross(c - a);
+}
+
+// Faces whose corners include a welded vertex with flag set.
+std::vector<int> faces_touching(const Mesh& m, const Weld& weld,
+                                const std::vector<std::uint8_t>& flag) {
+  std::vector<int> out;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    const Eigen::Vector3i& t = m.faces[f];
+    for (int k = 0; k < 3; ++k) {
+      if (flag[static_cast<std::size_t>(weld.id[static_cast<std::size_t>(t[k])])]) {
+        out.push_back(static_cast<int>(f));
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+// Corner normals around the welded vertices in `dirty`, from the displaced faces. Corners at one
+// vertex whose old normals agree (within kSameNormal: one smooth group, possibly split over
+// duplicated seam positions) get one area-weighted normal; different normals at a vertex (a hard
+// edge) stay different groups. A normal index used only by one group is overwritten; one shared
+// with corners outside the group keeps its value for them, and the group gets a new normal.
+constexpr double kSameNormal = 0.9999;  // cosine: about 0.8°
+
+void recompute_normals(Mesh& m, const Weld& weld, const std::vector<std::uint8_t>& dirty) {
+  struct CornerRef {
+    int welded;
+    int face;
+    int k;
+  };
+  std::vector<CornerRef> corners;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int w = weld.id[static_cast<std::size_t>(m.faces[f][k])];
+      if (dirty[static_cast<std::size_t>(w)]) corners.push_back({w, static_cast<int>(f), k});
+    }
+  }
+  // By vertex, then face order: the grouping below is then deterministic.
+  std::stable_sort(corners.begin(), corners.end(),
+                   [](const CornerRef& a, const CornerRef& b) { return a.welded < b.welded; });
+  std::vector<int> uses(m.normals.size(), 0);
+  for (const auto& t : m.normal_faces) {
+    for (int k = 0; k < 3; ++k) ++uses[static_cast<std::size_t>(t[k])];
+  }
+  const auto old_normal = [&](const CornerRef& c) {
+    return m
+        .normals[static_cast<std::size_t>(m.normal_faces[static_cast<std::size_t>(c.face)][c.k])]
+        .cast<double>();
+  };
+  struct Group {
+    Eigen::Vector3d old_value;
+    Eigen::Vector3d sum;
+    std::vector<int> members;  // indices into corners
+  };
+  struct Write {
+    std::vector<int> members;
+    Eigen::Vector3f value;
+  };
+  std::vector<Write> writes;
+  std::vector<Group> groups;
+  for (std::size_t s = 0; s < corners.size();) {
+    std::size_t e = s;
+    while (e < corners.size() && corners[e].welded == corners[s].welded) ++e;
+    groups.clear();
+    for (std::size_t i = s; i < e; ++i) {
+      const Eigen::Vector3d n = old_normal(corners[i]);
+      Group* g = nullptr;
+      for (Group& candidate : groups) {
+        if (candidate.old_value.dot(n) > kSameNormal * candidate.old_value.norm() * n.norm()) {
+          g = &candidate;
+          break;
+        }
+      }
+      if (g == nullptr) g = &groups.emplace_back(Group{n, Eigen::Vector3d::Zero(), {}});
+      g->sum += cross_of(m, m.faces[static_cast<std::size_t>(corners[i].face)]);
+      g->members.push_back(static_cast<int>(i));
+    }
+    for (Group& g : groups) {
+      const double len = g.sum.norm();
+      if (len > 0.0 && std::isfinite(len)) {
+        writes.push_back({std::move(g.members), (g.sum / len).cast<float>()});
+      }
+    }
+    s = e;
+  }
+  // All groups are formed from the old values before any is written.
+  std::vector<int> in_group;
+  for (const Write& w : writes) {
+    in_group.clear();
+    for (const int i : w.members) {
+      const CornerRef& c = corners[static_cast<std::size_t>(i)];
+      in_group.push_back(m.normal_faces[static_cast<std::size_t>(c.face)][c.k]);
+    }
+    std::sort(in_group.begin(), in_group.end());
+    int fresh = -1;
+    for (std::size_t a = 0; a < in_group.size();) {
+      std::size_t b = a;
+      while (b < in_group.size() && in_group[b] == in_group[a]) ++b;
+      const int index = in_group[a];
+      if (static_cast<int>(b - a) == uses[static_cast<std::size_t>(index)]) {
+        m.normals[static_cast<std::size_t>(index)] = w.value;
+      } else {
+        if (fresh < 0) {
+          fresh = static_cast<int>(m.normals.size());
+          m.normals.push_back(w.value);
+        }
+        for (const int i : w.members) {
+          const CornerRef& c = corners[static_cast<std::size_t>(i)];
+          int& slot = m.normal_faces[static_cast<std::size_t>(c.face)][c.k];
+          if (slot == index) slot = fresh;
+        }
+      }
+      a = b;
+    }
+  }
+}
+
+// Per welded vertex of the view: where it projects, and whether the view sees it there.
+struct VertexView {
+  double px = 0.0, py = 0.0;
+  double depth = 0.0;
+  float cosine = 0.0f;
+  int pixel = -1;  // y·W + x of the pixel containing it when that pixel is in R and it is seen
+};
+
+}  // namespace
+
+Camera opposite_camera(const Camera& camera) {
+  Camera c = camera;
+  c.yaw_deg = camera.yaw_deg + 180.0;
+  c.pitch_deg = -camera.pitch_deg;
+  return c;
+}
+
+std::vector<std::uint8_t> serialize_state(const DisplacementState& state) {
+  std::vector<std::uint8_t> out(sizeof(kMagic) + 8 + 4 * state.cosine.size());
+  std::memcpy(out.data(), kMagic, sizeof(kMagic));
+  const std::uint64_t n = state.cosine.size();
+  for (int b = 0; b < 8; ++b) out[sizeof(kMagic) + b] = static_cast<std::uint8_t>(n >> (8 * b));
+  for (std::size_t i = 0; i < state.cosine.size(); ++i) {
+    const auto bits = std::bit_cast<std::uint32_t>(state.cosine[i]);
+    for (int b = 0; b < 4; ++b) {
+      out[sizeof(kMagic) + 8 + 4 * i + static_cast<std::size_t>(b)] =
+          static_cast<std::uint8_t>(bits >> (8 * b));
+    }
+  }
+  return out;
+}
+
+DisplacementState deserialize_state(std::span<const std::uint8_t> bytes) {
+  if (bytes.size() < sizeof(kMagic) + 8 || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+    throw InputError(
+        "displacement state: not a state record (the magic \"E3DDISP1\" is missing); the file "
+        "was not written by serialize_state");
+  }
+  std::uint64_t n = 0;
+  for (int b = 0; b < 8; ++b) n |= std::uint64_t{bytes[sizeof(kMagic) + b]} << (8 * b);
+  const std::size_t payload = bytes.size() - sizeof(kMagic) - 8;
+  if (n > payload / 4 || payload != 4 * n) {
+    throw InputError("displacement state: the record holds " + std::to_string(payload) +
+                     " bytes of data for " + std::to_string(n) +
+                     " entries (truncated or trailing bytes)");
+  }
+  DisplacementState state;
+  state.cosine.resize(static_cast<std::size_t>(n));
+  for (std::size_t i = 0; i < state.cosine.size(); ++i) {
+    std::uint32_t bits = 0;
+    for (int b = 0; b < 4; ++b) {
+      bits |= std::uint32_t{bytes[sizeof(kMagic) + 8 + 4 * i + static_cast<std::size_t>(b)]}
+              << (8 * b);
+    }
+    state.cosine[i] = std::bit_cast<float>(bits);
+  }
+  return state;
+}
+
+DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
+                                 DisplacementState& state, const DisplacementOptions& options) {
+  const auto t_start = Clock::now();
+  check_inputs(mesh, view, state, options);
+  const GBuffer& render = view.render;
+  const Camera& camera = render.camera;
+  const int h = camera.height;
+  const int w = camera.width;
+  const double ps = pixel_size(camera);
+  DisplacementResult result;
+  DisplacementStats& st = result.stats;
+  st.faces_in = st.faces_out = static_cast<std::int64_t>(mesh.faces.size());
+  st.vertices_in = st.vertices_out = static_cast<std::int64_t>(mesh.positions.size());
+  const auto finish = [&] {
+    st.seconds_total = seconds_since(t_start);
+    return result;
+  };
+
+  // ---- Region and residual.
+  auto t0 = Clock::now();
+  ChangeRegionOptions ro;
+  ro.min_cosine = options.min_cosine;
+  ro.margin_pixels = options.margin_pixels;
+  ro.feather_pixels = options.feather_pixels;
+  ro.discontinuity_pixels = options.discontinuity_pixels;
+  ro.min_normal_z = options.min_normal_z;
+  const ChangeRegion region = change_region(render, view.refine_mask, ro);
+  const ResidualGradients g =
+      residual_gradients(view.target_normals, view.null_normals, region.mask, options.min_normal_z);
+  result.region = region.weight;
+  result.delta_depth = Image(h, w, 1, 0.0f);
+  st.region_pixels = region.pixels;
+  const bool any_residual =
+      std::any_of(g.u.data().begin(), g.u.data().end(), [](float v) { return v != 0.0f; }) ||
+      std::any_of(g.v.data().begin(), g.v.data().end(), [](float v) { return v != 0.0f; });
+  st.seconds_region = seconds_since(t0);
+  result.mesh = mesh;
+  if (!any_residual) return finish();
+
+  // ---- Δz on R.
+  t0 = Clock::now();
+  ResidualSolveOptions so;
+  so.lambda = options.lambda;
+  so.cg_tolerance = options.cg_tolerance;
+  so.max_cg_iterations = options.max_cg_iterations;
+  so.threads = options.threads;
+  const ResidualSolveResult solved = integrate_residual(g, region.mask, so);
+  st.cg_iterations = solved.cg_iterations;
+  st.cg_relative_residual = solved.relative_residual;
+  // φ·Δz in pixels (what vertices sample), the active pixels, and the faces they hit.
+  Image offset(h, w, 1, 0.0f);
+  Image active(h, w, 1, 0.0f);
+  std::vector<std::uint8_t> selected(mesh.faces.size(), 0);
+  bool any_offset = false;
+  const auto eps = static_cast<float>(options.epsilon);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const float dz = solved.delta.at(y, x);
+      result.delta_depth.at(y, x) = static_cast<float>(dz * ps);
+      offset.at(y, x) = region.weight.at(y, x) * dz;
+      any_offset = any_offset || offset.at(y, x) != 0.0f;
+      if (region.mask.at(y, x) > 0.5f &&
+          (std::abs(g.u.at(y, x)) > eps || std::abs(g.v.at(y, x)) > eps || std::abs(dz) > eps)) {
+        active.at(y, x) = 1.0f;
+        ++st.active_pixels;
+        selected[static_cast<std::size_t>(render.face_at(y, x))] = 1;
+      }
+    }
+  }
+  st.seconds_solve = seconds_since(t0);
+  if (!any_offset) return finish();
+
+  // ---- Resolution where it is needed.
+  t0 = Clock::now();
+  SubdivisionOptions sub_options;
+  sub_options.max_edge_pixels = options.target_edge_pixels;
+  sub_options.max_faces = options.max_faces;
+  sub_options.max_rounds = options.max_subdivision_rounds;
+  SubdivisionResult sub =
+      subdivide_in_view(mesh, weld_positions(mesh), camera, active, selected, sub_options);
+  st.faces_split = sub.faces_split;
+  st.edges_split = sub.edges_split;
+  st.subdivision_rounds = sub.rounds;
+  st.cap_hit = sub.cap_hit;
+  Mesh& m = sub.mesh;
+  const Weld& weld = sub.weld;
+  std::vector<float> settled = state.cosine;
+  settled.resize(mesh.positions.size(), 0.0f);
+  for (const Eigen::Vector2i& p : sub.position_parents) {
+    settled.push_back(
+        std::min(settled[static_cast<std::size_t>(p[0])], settled[static_cast<std::size_t>(p[1])]));
+  }
+  st.seconds_subdivide = seconds_since(t0);
+
+  // ---- Which welded vertices move, and by how much.
+  t0 = Clock::now();
+  const auto nw = static_cast<std::size_t>(weld.count);
+  std::vector<int> rep(nw, -1);
+  for (std::size_t i = 0; i < m.positions.size(); ++i) {
+    int& r = rep[static_cast<std::size_t>(weld.id[i])];
+    if (r < 0) r = static_cast<int>(i);
+  }
+  std::vector<Eigen::Vector3d> normal_sum(nw, Eigen::Vector3d::Zero());
+  for (const auto& t : m.faces) {
+    const Eigen::Vector3d n = cross_of(m, t);
+    for (int k = 0; k < 3; ++k)
+      normal_sum[static_cast<std::size_t>(weld.id[static_cast<std::size_t>(t[k])])] += n;
+  }
+  const Eigen::Matrix3d rot = view_rotation(camera);
+  const Eigen::Vector3d centre = camera_position(camera);
+  const Eigen::Vector3d dir = view_direction(camera);
+  std::vector<VertexView> vv(nw);
+  std::vector<int> seen;
+  for (std::size_t v = 0; v < nw; ++v) {
+    const Eigen::Vector3d p = m.positions[static_cast<std::size_t>(rep[v])].cast<double>();
+    const Eigen::Vector3d q = rot * (p - centre);
+    VertexView& o = vv[v];
+    o.px = 0.5 * w + q.x() / ps;
+    o.py = 0.5 * h - q.y() / ps;
+    o.depth = -q.z();
+    const int ix = static_cast<int>(std::floor(o.px));
+    const int iy = static_cast<int>(std::floor(o.py));
+    if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.mask.at(iy, ix) > 0.5f)) continue;
+    const float* nr = render.normal.pixel(iy, ix);
+    const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
+                         std::max(double{nr[2]}, options.min_normal_z);
+    const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
+    if (!(std::abs(o.depth - render.depth.at(iy, ix)) <= tolerance)) continue;
+    const double len = normal_sum[v].norm();
+    if (!(len > 0.0)) continue;
+    const Eigen::Vector3d nv = normal_sum[v] / len;
+    const Eigen::Vector3d hit =
+        face_normal(mesh, static_cast<std::size_t>(render.face_at(iy, ix))).cast<double>();
+    if (!(nv.dot(hit) > 0.0)) continue;  // a surface facing the other way: the back of a part
+    o.cosine = static_cast<float>(std::min(1.0, std::abs(nv.dot(dir))));
+    o.pixel = iy * w + ix;
+    seen.push_back(static_cast<int>(v));
+  }
+  st.vertices_in_region = static_cast<std::int64_t>(seen.size());
+  const std::vector<std::uint8_t> locked = locked_vertices(m, weld, seen);
+
+  std::vector<double> step(nw, 0.0);
+  std::vector<std::uint8_t> moving(nw, 0);
+  bool any_inward = false;
+  for (const int vi : seen) {
+    const auto v = static_cast<std::size_t>(vi);
+    if (locked[v]) {
+      ++st.vertices_locked;
+      continue;
+    }
+    if (vv[v].cosine < settled[static_cast<std::size_t>(rep[v])]) {
+      ++st.vertices_kept_by_state;
+      continue;
+    }
+    // The one place where pixel units become world units.
+    step[v] = static_cast<double>(bilinear(offset, vv[v].px, vv[v].py)) * ps;
+    moving[v] = step[v] != 0.0 ? 1 : 0;
+    any_inward = any_inward || step[v] > 0.0;
+  }
+
+  // Thickness: the far side along the same ray, from the opposite camera.
+  if (any_inward) {
+    GBuffer far_local;
+    const GBuffer* far = &view.far_render;
+    if (far->face_id.empty()) {
+      far_local = MeshRenderer(mesh).render(opposite_camera(camera));
+      far = &far_local;
+    }
+    for (const int vi : seen) {
+      const auto v = static_cast<std::size_t>(vi);
+      if (!(step[v] > 0.0)) continue;
+      const Eigen::Vector3d p = m.positions[static_cast<std::size_t>(rep[v])].cast<double>();
+      const Eigen::Vector2d fp = world_to_pixel(far->camera, p);
+      const int fx = static_cast<int>(std::floor(fp.x()));
+      const int fy = static_cast<int>(std::floor(fp.y()));
+      if (fx < 0 || fy < 0 || fx >= w || fy >= h) continue;
+      // The far hit bounds the vertex only where it is the back of a part: a face turned away
+      // from this camera. An open sheet's far hit is the sheet itself (turned toward it).
+      const std::int32_t far_face = far->face_at(fy, fx);
+      if (far_face < 0 || far_face == render.face_id[static_cast<std::size_t>(vv[v].pixel)] ||
+          !(face_normal(mesh, static_cast<std::size_t>(far_face)).cast<double>().dot(dir) > 0.0)) {
+        continue;
+      }
+      const float* fpos = far->position.pixel(fy, fx);
+      const double far_depth = (Eigen::Vector3d(fpos[0], fpos[1], fpos[2]) - centre).dot(dir);
+      const double limit = options.max_thickness_fraction * std::max(0.0, far_depth - vv[v].depth);
+      if (step[v] > limit) {
+        step[v] = limit;
+        ++st.vertices_thickness_limited;
+      }
+    }
+  }
+
+  // Flip guard on the faces around moving vertices, with the final float coordinates.
+  std::vector<int> around = faces_touching(m, weld, moving);
+  std::vector<Eigen::Vector3f> moved(nw);
+  const auto place = [&](std::size_t v) {
+    const Eigen::Vector3d p = m.positions[static_cast<std::size_t>(rep[v])].cast<double>();
+    moved[v] = (p + step[v] * dir).cast<float>();
+  };
+  for (std::size_t v = 0; v < nw; ++v) {
+    if (moving[v]) place(v);
+  }
+  const auto corner_at = [&](const Eigen::Vector3i& t, int k) -> Eigen::Vector3d {
+    const auto v = static_cast<std::size_t>(weld.id[static_cast<std::size_t>(t[k])]);
+    return step[v] != 0.0 ? moved[v].cast<double>()
+                          : m.positions[static_cast<std::size_t>(t[k])].cast<double>();
+  };
+  std::vector<std::uint8_t> halved(nw, 0);
+  for (int round = 0;; ++round) {
+    std::vector<int> flipped;
+    for (const int f : around) {
+      const Eigen::Vector3i& t = m.faces[static_cast<std::size_t>(f)];
+      const Eigen::Vector3d before = cross_of(m, t);
+      const Eigen::Vector3d a = corner_at(t, 0);
+      const Eigen::Vector3d after = (corner_at(t, 1) - a).cross(corner_at(t, 2) - a);
+      if (before.squaredNorm() > 0.0 && !(after.dot(before) > 0.0)) flipped.push_back(f);
+    }
+    if (flipped.empty()) break;
+    st.flip_rounds = round + 1;
+    const bool halve = round < options.max_flip_halvings;
+    std::fill(halved.begin(), halved.end(), 0);
+    for (const int f : flipped) {
+      for (int k = 0; k < 3; ++k) {
+        const auto v = static_cast<std::size_t>(
+            weld.id[static_cast<std::size_t>(m.faces[static_cast<std::size_t>(f)][k])]);
+        if (step[v] == 0.0 || halved[v]) continue;
+        halved[v] = 1;
+        step[v] = halve ? 0.5 * step[v] : 0.0;
+        if (halve) ++st.flip_halvings;
+        if (step[v] != 0.0) place(v);
+      }
+    }
+  }
+
+  std::vector<std::uint8_t> dirty(nw, 0);
+  for (std::size_t v = 0; v < nw; ++v) {
+    if (!moving[v]) continue;
+    if (step[v] == 0.0) {
+      ++st.vertices_zeroed;
+      continue;
+    }
+    ++st.vertices_moved;
+    st.max_step = std::max(st.max_step, std::abs(step[v]));
+  }
+  for (std::size_t i = 0; i < m.positions.size(); ++i) {
+    const auto v = static_cast<std::size_t>(weld.id[i]);
+    if (step[v] == 0.0) continue;
+    m.positions[i] = moved[v];
+    // Moves below epsilon do not claim the vertex: rounding noise of a view that asks for
+    // nothing there must not shut out the views after it.
+    if (std::abs(step[v]) > options.epsilon * ps) settled[i] = vv[v].cosine;
+  }
+  st.seconds_move = seconds_since(t0);
+
+  t0 = Clock::now();
+  if (st.vertices_moved > 0 && m.has_normals()) {
+    for (const int f : around) {
+      for (int k = 0; k < 3; ++k) {
+        dirty[static_cast<std::size_t>(
+            weld.id[static_cast<std::size_t>(m.faces[static_cast<std::size_t>(f)][k])])] = 1;
+      }
+    }
+    recompute_normals(m, weld, dirty);
+  }
+  st.seconds_normals = seconds_since(t0);
+
+  st.faces_out = static_cast<std::int64_t>(m.faces.size());
+  st.vertices_out = static_cast<std::int64_t>(m.positions.size());
+  if (st.vertices_moved > 0 || !state.cosine.empty()) state.cosine = std::move(settled);
+  result.mesh = std::move(m);
+  return finish();
+}
+
+}  // namespace e3d

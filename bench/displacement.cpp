@@ -2,7 +2,8 @@
 // size, faces in and out, per view of the loop's main schedule, on a degraded spot whose views
 // are asked for the high-quality spot's normals (the "reference geometry" experiment of issue 16).
 //
-// Usage: bench_displacement [view_size] [views]   (defaults 1024, 4)
+// Usage: bench_displacement [view_size] [views] [max_edge_pixels] [phong_shape]   (defaults 1024,
+// 4, and DisplacementOptions' defaults)
 //
 // Input: examples/spot/spot.obj normalized (core/transform.hpp) is the reference (HQ); the mesh
 // that is refined (LQ) is its degrade() copy at 20% of the faces (eval/degrade.hpp, no blur: only
@@ -14,13 +15,15 @@
 //   l0       l0_smooth_normals of the rendered normals (DESIGN.md's λ = 0.25, κ = 2)
 //   blend    null r0 = UDN(L0(n_r), n_r); target r = UDN(L0(n_r), n_HQ), n_HQ the HQ mesh's
 //            rendered normals at that camera (the "predicted" normals), n_r where HQ misses
-//   displace displace_view with DisplacementOptions' defaults, refinement mask all ones
+//   displace displace_view with DisplacementOptions' defaults (but those given as arguments),
+//            refinement mask all ones
 // The displaced mesh is the next view's current mesh, with the state carried along. The first
 // row ("identity") runs view 1 with target = null and checks that the mesh comes back identical.
 // Columns: region |R| = unknowns, CG iterations, seconds of displace_view's sub-stages and of the
-// stages around it, faces in → out, vertices moved, throughput (unknowns per second of the
-// solve), and the depth error against HQ at that view (median |z − z_HQ| in pixels over pixels
-// foreground in both) before → after the view.
+// stages around it, faces in → out, vertices moved, step halvings of the flip guard, throughput
+// (unknowns per second of the solve), and the error against HQ at that view before → after it, over
+// the pixels foreground in both: median |z − z_HQ| in pixels, and the median angle between the
+// rendered normals in degrees.
 
 #include <omp.h>
 
@@ -60,11 +63,31 @@ double median_depth_error(const e3d::GBuffer& a, const e3d::GBuffer& hq, double 
   return e[e.size() / 2];
 }
 
+// Median angle in degrees between the rendered normals of `a` and of `hq` over pixels foreground
+// in both: the detail that depth alone does not show.
+double median_normal_error(const e3d::GBuffer& a, const e3d::GBuffer& hq) {
+  std::vector<double> e;
+  for (std::size_t i = 0; i < a.depth.data().size(); ++i) {
+    if (a.foreground.data()[i] > 0.5f && hq.foreground.data()[i] > 0.5f) {
+      double dot = 0.0;
+      for (int k = 0; k < 3; ++k)
+        dot += double{a.normal.data()[3 * i + k]} * hq.normal.data()[3 * i + k];
+      e.push_back(std::acos(std::clamp(dot, -1.0, 1.0)) * 180.0 / 3.14159265358979);
+    }
+  }
+  if (e.empty()) return 0.0;
+  std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
+  return e[e.size() / 2];
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   const int size = argc > 1 ? std::atoi(argv[1]) : 1024;
   const int views = argc > 2 ? std::atoi(argv[2]) : 4;
+  e3d::DisplacementOptions options;
+  if (argc > 3) options.max_edge_pixels = std::atof(argv[3]);
+  if (argc > 4) options.phong_shape = std::atof(argv[4]);
   if (size < 32 || views < 1 || views > 12) {
     std::fprintf(stderr, "usage: bench_displacement [view_size >= 32] [views 1..12]\n");
     return 1;
@@ -75,14 +98,19 @@ int main(int argc, char** argv) {
   dopt.blur_sigma = 0.0;
   const e3d::Mesh lq = e3d::degrade(hq, dopt);
   const e3d::MeshRenderer hq_renderer(hq);
-  std::printf("spot: HQ %zu faces, LQ %zu faces; %d² views; %d OpenMP threads\n\n", hq.faces.size(),
-              lq.faces.size(), size, omp_get_max_threads());
+  std::printf(
+      "spot: HQ %zu faces, LQ %zu faces; %d² views; max_edge_pixels %g, phong_shape %g; %d OpenMP "
+      "threads\n\n",
+      hq.faces.size(), lq.faces.size(), size, options.max_edge_pixels, options.phong_shape,
+      omp_get_max_threads());
   std::printf(
       "| view | unknowns | CG | region s | solve s | subdiv s | move s | normals s | displace s "
-      "| render s | l0 s | blend s | faces in → out | moved | Mpx/s solve | depth err px |\n");
+      "| render s | l0 s | blend s | faces in → out | moved | halved | Mpx/s solve | depth err px "
+      "|\n");
   std::printf(
       "|------|---------:|---:|---------:|--------:|---------:|-------:|----------:|-----------:"
-      "|---------:|-----:|--------:|---------------:|------:|------------:|-------------:|\n");
+      "|---------:|-----:|--------:|---------------:|------:|-------:|------------:|-------------:|"
+      "\n");
 
   std::vector<std::pair<double, double>> angles;
   for (const double pitch : {0.0, 45.0, -45.0}) {
@@ -119,9 +147,13 @@ int main(int argc, char** argv) {
     const double t_blend = since(t0);
     const double err_before = median_depth_error(view.render, ref, ps);
     e3d::DisplacementState scratch = state;
-    const e3d::DisplacementResult r = e3d::displace_view(current, view, identity ? scratch : state);
+    const e3d::DisplacementResult r =
+        e3d::displace_view(current, view, identity ? scratch : state, options);
     const e3d::DisplacementStats& s = r.stats;
-    const double err_after = median_depth_error(e3d::MeshRenderer(r.mesh).render(cam), ref, ps);
+    const e3d::GBuffer after = e3d::MeshRenderer(r.mesh).render(cam);
+    const double err_after = median_depth_error(after, ref, ps);
+    const double angle_before = median_normal_error(view.render, ref);
+    const double angle_after = median_normal_error(after, ref);
     char name[32];
     if (identity) {
       const bool same = r.mesh.positions == current.positions && r.mesh.faces == current.faces &&
@@ -132,14 +164,14 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "| %s | %8lld | %2d | %8.3f | %7.3f | %8.3f | %6.3f | %9.3f | %10.3f | %8.3f | %4.2f | "
-        "%7.3f | %lld → %lld%s | %lld | %11.2f | %.3f → %.3f |\n",
+        "%7.3f | %lld → %lld%s | %lld | %lld | %11.2f | %.3f → %.3f | %.2f → %.2f |\n",
         name, static_cast<long long>(s.region_pixels), s.cg_iterations, s.seconds_region,
         s.seconds_solve, s.seconds_subdivide, s.seconds_move, s.seconds_normals, s.seconds_total,
         t_render, t_l0, t_blend, static_cast<long long>(s.faces_in),
         static_cast<long long>(s.faces_out), s.cap_hit ? " (cap)" : "",
-        static_cast<long long>(s.vertices_moved),
+        static_cast<long long>(s.vertices_moved), static_cast<long long>(s.flip_halvings),
         s.seconds_solve > 0.0 ? 1e-6 * static_cast<double>(s.region_pixels) / s.seconds_solve : 0.0,
-        err_before, err_after);
+        err_before, err_after, angle_before, angle_after);
     std::fflush(stdout);
     if (!identity) current = r.mesh;
   }

@@ -70,13 +70,14 @@ void check_inputs(const Mesh& mesh, const DisplacementView& view, const Displace
                      std::to_string(mesh.positions.size()) +
                      " positions; pass the state that came with this mesh (or an empty one)");
   }
-  if (!(o.epsilon >= 0.0) || !(o.target_edge_pixels > 0.0) || o.max_faces < 1 ||
+  if (!(o.epsilon >= 0.0) || !(o.max_edge_pixels > 0.0) || o.max_faces < 1 ||
       o.max_subdivision_rounds < 0 || !(o.depth_tolerance_pixels >= 0.0) ||
       !(o.max_thickness_fraction >= 0.0 && o.max_thickness_fraction <= 1.0) ||
-      o.max_flip_halvings < 0) {
+      !(o.phong_shape >= 0.0 && o.phong_shape <= 1.0) || o.max_flip_halvings < 0) {
     throw InputError(
-        "displace_view: epsilon and depth_tolerance_pixels must be ≥ 0, target_edge_pixels > 0, "
-        "max_faces ≥ 1, max_thickness_fraction in [0, 1], round and halving counts ≥ 0");
+        "displace_view: epsilon and depth_tolerance_pixels must be ≥ 0, max_edge_pixels > 0, "
+        "max_faces ≥ 1, max_thickness_fraction and phong_shape in [0, 1], round and halving "
+        "counts ≥ 0");
   }
 }
 
@@ -218,6 +219,128 @@ void recompute_normals(Mesh& m, const Weld& weld, const std::vector<std::uint8_t
   }
 }
 
+// Per welded vertex of `mesh`: its shading normal where all its corners agree on one (within
+// kSameNormal), else zero (a crease, or a seam whose sides shade differently). The corners' normals
+// are the mesh's, or, without normals, the area-weighted normals per position that MeshRenderer
+// computes.
+std::vector<Eigen::Vector3f> shading_normals(const Mesh& mesh, const Weld& weld) {
+  std::vector<Eigen::Vector3d> per_position;
+  if (!mesh.has_normals()) {
+    per_position.assign(mesh.positions.size(), Eigen::Vector3d::Zero());
+    for (const auto& t : mesh.faces) {
+      const Eigen::Vector3d n = cross_of(mesh, t);
+      for (int k = 0; k < 3; ++k) per_position[static_cast<std::size_t>(t[k])] += n;
+    }
+  }
+  const auto nw = static_cast<std::size_t>(weld.count);
+  std::vector<Eigen::Vector3d> first(nw, Eigen::Vector3d::Zero());
+  std::vector<std::uint8_t> kind(nw, 0);  // 0 unseen, 1 smooth so far, 2 crease
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const auto p = static_cast<std::size_t>(mesh.faces[f][k]);
+      const Eigen::Vector3d n =
+          mesh.has_normals()
+              ? mesh.normals[static_cast<std::size_t>(mesh.normal_faces[f][k])].cast<double>()
+              : per_position[p];
+      const double len = n.norm();
+      const auto v = static_cast<std::size_t>(weld.id[p]);
+      if (!(len > 0.0) || !std::isfinite(len)) {
+        kind[v] = 2;
+      } else if (kind[v] == 0) {
+        first[v] = n / len;
+        kind[v] = 1;
+      } else if (kind[v] == 1 && !(first[v].dot(n / len) > kSameNormal)) {
+        kind[v] = 2;
+      }
+    }
+  }
+  std::vector<Eigen::Vector3f> out(nw, Eigen::Vector3f::Zero());
+  for (std::size_t v = 0; v < nw; ++v) {
+    if (kind[v] == 1) out[v] = first[v].cast<float>();
+  }
+  return out;
+}
+
+struct FlipGuard {
+  std::int64_t halvings = 0;
+  int rounds = 0;
+};
+
+// The flip guard: a face of `around` whose normal would reverse halves the steps of its moving
+// vertices (max_halvings rounds), then sets them to 0, until no face flips. Only faces around
+// vertices whose step changed are checked again. `place(v, p)` is the position that position p of
+// welded vertex v would take with step[v]. Sequential, in face order: deterministic.
+template <typename Place>
+FlipGuard guard_flips(const Mesh& m, const Weld& weld, const std::vector<int>& around,
+                      int max_halvings, std::vector<double>& step, Place&& place) {
+  const auto nw = static_cast<std::size_t>(weld.count);
+  const auto welded = [&](int f, int k) {
+    return static_cast<std::size_t>(
+        weld.id[static_cast<std::size_t>(m.faces[static_cast<std::size_t>(f)][k])]);
+  };
+  // Faces of `around` per welded vertex (CSR), and their normals before the move.
+  std::vector<int> offset(nw + 1, 0);
+  for (const int f : around) {
+    for (int k = 0; k < 3; ++k) ++offset[welded(f, k) + 1];
+  }
+  for (std::size_t v = 0; v < nw; ++v) offset[v + 1] += offset[v];
+  std::vector<int> incident(static_cast<std::size_t>(offset[nw]));
+  {
+    std::vector<int> fill(offset.begin(), offset.end() - 1);
+    for (const int f : around) {
+      for (int k = 0; k < 3; ++k) incident[static_cast<std::size_t>(fill[welded(f, k)]++)] = f;
+    }
+  }
+  std::vector<Eigen::Vector3d> before(m.faces.size());
+  for (const int f : around)
+    before[static_cast<std::size_t>(f)] = cross_of(m, m.faces[static_cast<std::size_t>(f)]);
+
+  FlipGuard out;
+  std::vector<int> check = around;
+  std::vector<int> flipped;
+  std::vector<std::size_t> changed;
+  std::vector<int> stamp(m.faces.size(), -1);
+  std::vector<int> vertex_stamp(nw, -1);
+  for (int round = 0; !check.empty(); ++round) {
+    flipped.clear();
+    for (const int f : check) {
+      const Eigen::Vector3d a = place(welded(f, 0), m.faces[static_cast<std::size_t>(f)][0]);
+      const Eigen::Vector3d b = place(welded(f, 1), m.faces[static_cast<std::size_t>(f)][1]);
+      const Eigen::Vector3d c = place(welded(f, 2), m.faces[static_cast<std::size_t>(f)][2]);
+      const Eigen::Vector3d& n0 = before[static_cast<std::size_t>(f)];
+      if (n0.squaredNorm() > 0.0 && !((b - a).cross(c - a).dot(n0) > 0.0)) flipped.push_back(f);
+    }
+    if (flipped.empty()) break;
+    out.rounds = round + 1;
+    const bool halve = round < max_halvings;
+    changed.clear();
+    for (const int f : flipped) {
+      for (int k = 0; k < 3; ++k) {
+        const std::size_t v = welded(f, k);
+        // A vertex changes once per round, however many of its faces flip.
+        if (step[v] == 0.0 || vertex_stamp[v] == round) continue;
+        vertex_stamp[v] = round;
+        changed.push_back(v);
+      }
+    }
+    for (const std::size_t v : changed) {
+      step[v] = halve ? 0.5 * step[v] : 0.0;
+      if (halve) ++out.halvings;
+    }
+    check.clear();
+    for (const std::size_t v : changed) {
+      for (int j = offset[v]; j < offset[v + 1]; ++j) {
+        const int f = incident[static_cast<std::size_t>(j)];
+        if (stamp[static_cast<std::size_t>(f)] == round) continue;
+        stamp[static_cast<std::size_t>(f)] = round;
+        check.push_back(f);
+      }
+    }
+    std::sort(check.begin(), check.end());
+  }
+  return out;
+}
+
 // Per welded vertex of the view: where it projects, and whether the view sees it there.
 struct VertexView {
   double px = 0.0, py = 0.0;
@@ -352,11 +475,16 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
   // ---- Resolution where it is needed.
   t0 = Clock::now();
   SubdivisionOptions sub_options;
-  sub_options.max_edge_pixels = options.target_edge_pixels;
+  sub_options.max_edge_pixels = options.max_edge_pixels;
   sub_options.max_faces = options.max_faces;
   sub_options.max_rounds = options.max_subdivision_rounds;
+  sub_options.phong_shape = options.phong_shape;
+  const Weld input_weld = weld_positions(mesh);
+  const std::vector<Eigen::Vector3f> smooth = options.phong_shape > 0.0
+                                                  ? shading_normals(mesh, input_weld)
+                                                  : std::vector<Eigen::Vector3f>{};
   SubdivisionResult sub =
-      subdivide_in_view(mesh, weld_positions(mesh), camera, active, selected, sub_options);
+      subdivide_in_view(mesh, input_weld, camera, active, selected, sub_options, smooth);
   st.faces_split = sub.faces_split;
   st.edges_split = sub.edges_split;
   st.subdivision_rounds = sub.rounds;
@@ -365,9 +493,14 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
   const Weld& weld = sub.weld;
   std::vector<float> settled = state.cosine;
   settled.resize(mesh.positions.size(), 0.0f);
+  // Where each position would be on the input's facets (midpoints of midpoints): what the render
+  // saw, for the visibility test, when Phong midpoints lie off the facets.
+  std::vector<Eigen::Vector3f> flat(mesh.positions);
   for (const Eigen::Vector2i& p : sub.position_parents) {
-    settled.push_back(
-        std::min(settled[static_cast<std::size_t>(p[0])], settled[static_cast<std::size_t>(p[1])]));
+    const auto a = static_cast<std::size_t>(p[0]);
+    const auto b = static_cast<std::size_t>(p[1]);
+    settled.push_back(std::min(settled[a], settled[b]));
+    flat.push_back(0.5f * (flat[a] + flat[b]));
   }
   st.seconds_subdivide = seconds_since(t0);
 
@@ -397,14 +530,16 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
     o.px = 0.5 * w + q.x() / ps;
     o.py = 0.5 * h - q.y() / ps;
     o.depth = -q.z();
-    const int ix = static_cast<int>(std::floor(o.px));
-    const int iy = static_cast<int>(std::floor(o.py));
+    const Eigen::Vector3d qf =
+        rot * (flat[static_cast<std::size_t>(rep[v])].cast<double>() - centre);
+    const int ix = static_cast<int>(std::floor(0.5 * w + qf.x() / ps));
+    const int iy = static_cast<int>(std::floor(0.5 * h - qf.y() / ps));
     if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.mask.at(iy, ix) > 0.5f)) continue;
     const float* nr = render.normal.pixel(iy, ix);
     const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
                          std::max(double{nr[2]}, options.min_normal_z);
     const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
-    if (!(std::abs(o.depth - render.depth.at(iy, ix)) <= tolerance)) continue;
+    if (!(std::abs(-qf.z() - render.depth.at(iy, ix)) <= tolerance)) continue;
     const double len = normal_sum[v].norm();
     if (!(len > 0.0)) continue;
     const Eigen::Vector3d nv = normal_sum[v] / len;
@@ -472,45 +607,19 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
 
   // Flip guard on the faces around moving vertices, with the final float coordinates.
   std::vector<int> around = faces_touching(m, weld, moving);
-  std::vector<Eigen::Vector3f> moved(nw);
-  const auto place = [&](std::size_t v) {
+  // The float coordinates a step gives, computed from the welded vertex's representative so that
+  // coincident positions get the same bits. The flip guard checks these, not the double ones.
+  const auto moved = [&](std::size_t v) {
     const Eigen::Vector3d p = m.positions[static_cast<std::size_t>(rep[v])].cast<double>();
-    moved[v] = (p + step[v] * dir).cast<float>();
+    return Eigen::Vector3f((p + step[v] * dir).cast<float>());
   };
-  for (std::size_t v = 0; v < nw; ++v) {
-    if (moving[v]) place(v);
-  }
-  const auto corner_at = [&](const Eigen::Vector3i& t, int k) -> Eigen::Vector3d {
-    const auto v = static_cast<std::size_t>(weld.id[static_cast<std::size_t>(t[k])]);
-    return step[v] != 0.0 ? moved[v].cast<double>()
-                          : m.positions[static_cast<std::size_t>(t[k])].cast<double>();
+  const auto place = [&](std::size_t v, int position) -> Eigen::Vector3d {
+    return step[v] != 0.0 ? moved(v).cast<double>()
+                          : m.positions[static_cast<std::size_t>(position)].cast<double>();
   };
-  std::vector<std::uint8_t> halved(nw, 0);
-  for (int round = 0;; ++round) {
-    std::vector<int> flipped;
-    for (const int f : around) {
-      const Eigen::Vector3i& t = m.faces[static_cast<std::size_t>(f)];
-      const Eigen::Vector3d before = cross_of(m, t);
-      const Eigen::Vector3d a = corner_at(t, 0);
-      const Eigen::Vector3d after = (corner_at(t, 1) - a).cross(corner_at(t, 2) - a);
-      if (before.squaredNorm() > 0.0 && !(after.dot(before) > 0.0)) flipped.push_back(f);
-    }
-    if (flipped.empty()) break;
-    st.flip_rounds = round + 1;
-    const bool halve = round < options.max_flip_halvings;
-    std::fill(halved.begin(), halved.end(), 0);
-    for (const int f : flipped) {
-      for (int k = 0; k < 3; ++k) {
-        const auto v = static_cast<std::size_t>(
-            weld.id[static_cast<std::size_t>(m.faces[static_cast<std::size_t>(f)][k])]);
-        if (step[v] == 0.0 || halved[v]) continue;
-        halved[v] = 1;
-        step[v] = halve ? 0.5 * step[v] : 0.0;
-        if (halve) ++st.flip_halvings;
-        if (step[v] != 0.0) place(v);
-      }
-    }
-  }
+  const FlipGuard guard = guard_flips(m, weld, around, options.max_flip_halvings, step, place);
+  st.flip_halvings = guard.halvings;
+  st.flip_rounds = guard.rounds;
 
   std::vector<std::uint8_t> dirty(nw, 0);
   for (std::size_t v = 0; v < nw; ++v) {
@@ -522,10 +631,15 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
     ++st.vertices_moved;
     st.max_step = std::max(st.max_step, std::abs(step[v]));
   }
+  // New coordinates first: moved() reads the representative, which the loop below overwrites.
+  std::vector<Eigen::Vector3f> target(nw);
+  for (std::size_t v = 0; v < nw; ++v) {
+    if (step[v] != 0.0) target[v] = moved(v);
+  }
   for (std::size_t i = 0; i < m.positions.size(); ++i) {
     const auto v = static_cast<std::size_t>(weld.id[i]);
     if (step[v] == 0.0) continue;
-    m.positions[i] = moved[v];
+    m.positions[i] = target[v];
     // Moves below epsilon do not claim the vertex: rounding noise of a view that asks for
     // nothing there must not shut out the views after it.
     if (std::abs(step[v]) > options.epsilon * ps) settled[i] = vv[v].cosine;

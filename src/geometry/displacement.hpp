@@ -12,7 +12,7 @@
 //   region     R and φ (change_region), g = s(target) − s(null) on R (residual_gradients)
 //   solve      Δz on R, Δz = 0 off R (integrate_residual)
 //   subdivide  faces hit by pixels of R where |g| or |Δz| > epsilon, split until their projected
-//              edges are ≤ target_edge_pixels (subdivide_in_view, capped at max_faces)
+//              edges are ≤ max_edge_pixels (subdivide_in_view, capped at max_faces)
 //   move       each welded vertex (geometry/mesh_topology.hpp) whose pixel lies in R and that the
 //              view sees moves by φ·Δz, bilinear at its projection, along the view direction,
 //              subject to the rules below
@@ -72,9 +72,17 @@ struct DisplacementOptions {
   double cg_tolerance = 1e-4;
   int max_cg_iterations = 2000;
   // Resolution: faces are refined where |g| (pixel slope) or |Δz| (pixels) exceeds epsilon, until
-  // their projected edges are at most target_edge_pixels; the mesh never exceeds max_faces.
+  // their projected edges are at most max_edge_pixels; the mesh never exceeds max_faces. Midpoint
+  // splits leave edges between half and all of max_edge_pixels: with 2, 1–2 px, about 2.3 faces
+  // per changed pixel on spot (1.5: 3.8, 1.0: 7 and the 2M cap at 1024²; bench/RESULTS.md).
   double epsilon = 0.05;
-  double target_edge_pixels = 1.0;
+  double max_edge_pixels = 2.0;
+  // Midpoints on the Phong-tessellated surface of the shading normals (geometry/subdivision.hpp)
+  // with this shape factor; 0, the default, keeps them on the input's facets. On a degraded spot
+  // asked for the original's normals 0.75 lowered the normal error after each view by 10–20%
+  // more than facets do, but raised the depth error (bench/RESULTS.md): off until the loop's
+  // metrics say which matters more.
+  double phong_shape = 0.0;
   std::int64_t max_faces = 2'000'000;
   int max_subdivision_rounds = 24;
   // Moving: visibility tolerance, thickness guard, flip guard (see above).

@@ -27,6 +27,7 @@ struct EdgeRecord {
   double length2 = 0.0;   // projected, squared pixels
   std::int64_t uses = 0;  // faces that contain it (each adds one face when it splits)
   int new_vertex = -1;    // welded id of its midpoint, made on first use
+  Eigen::Vector3f position = Eigen::Vector3f::Zero();  // of the midpoint, once made
   bool split = true;
 };
 
@@ -39,7 +40,8 @@ struct Touched {
 class Subdivider {
  public:
   Subdivider(SubdivisionResult& out, const Camera& camera, const Image& active,
-             std::span<const std::uint8_t> selected, const SubdivisionOptions& options)
+             std::span<const std::uint8_t> selected, std::span<const Eigen::Vector3f> normals,
+             const SubdivisionOptions& options)
       : out_(out),
         m_(out.mesh),
         camera_(camera),
@@ -47,9 +49,12 @@ class Subdivider {
         centre_(camera_position(camera)),
         scale_(1.0 / pixel_size(camera)),
         selected_(selected),
-        options_(options) {
+        options_(options),
+        normals_w_(normals.begin(), normals.end()) {
     pixel_.reserve(m_.positions.size());
     for (const auto& p : m_.positions) pixel_.push_back(project(p));
+    fresh_.resize(m_.faces.size());
+    std::iota(fresh_.begin(), fresh_.end(), 0);
     // Summed-area table of the active pixels, for "does this box contain an active pixel".
     const int h = camera.height;
     const int w = camera.width;
@@ -70,9 +75,12 @@ class Subdivider {
     touch_faces();
     apply_cap();
     bool any = false;
+    next_fresh_.clear();
     for (const Touched& t : touched_) {
       if (split_face(t)) any = true;
     }
+    std::sort(next_fresh_.begin(), next_fresh_.end());
+    fresh_.swap(next_fresh_);
     if (any) ++out_.rounds;
     return any && !out_.cap_hit;
   }
@@ -112,7 +120,8 @@ class Subdivider {
     records_.clear();
     table_ = FlatHash(1024);
     const double max2 = options_.max_edge_pixels * options_.max_edge_pixels;
-    for (std::size_t f = 0; f < m_.faces.size(); ++f) {
+    for (const int fi : fresh_) {
+      const auto f = static_cast<std::size_t>(fi);
       if (!in_scope(f)) continue;
       const Eigen::Vector3i& t = m_.faces[f];
       for (int k = 0; k < 3; ++k) {
@@ -132,7 +141,10 @@ class Subdivider {
     }
   }
 
-  // Every face (in scope or not) with an edge in the table, in face order.
+  // Every face (in scope or not) with an edge in the table, in face order. Only the faces made in
+  // the last round can have one: every in-scope edge that was too long was split, an edge of a new
+  // face is shared with new faces only unless it is an unsplit edge of its parent, and such an edge
+  // was short or had no face in scope on either side (scope is inherited by children).
   void touch_faces() {
     touched_.clear();
     std::vector<std::uint8_t> flagged(static_cast<std::size_t>(out_.weld.count), 0);
@@ -140,7 +152,8 @@ class Subdivider {
       flagged[static_cast<std::size_t>(r.key >> 32)] = 1;
       flagged[static_cast<std::size_t>(r.key & 0xffffffffULL)] = 1;
     }
-    for (std::size_t f = 0; f < m_.faces.size(); ++f) {
+    for (const int fi : fresh_) {
+      const auto f = static_cast<std::size_t>(fi);
       const Eigen::Vector3i& t = m_.faces[f];
       const int w[3] = {welded(t[0]), welded(t[1]), welded(t[2])};
       const int marks = flagged[static_cast<std::size_t>(w[0])] +
@@ -185,15 +198,46 @@ class Subdivider {
   }
 
   // The midpoint corner of the edge c → d whose welded record is `rec`.
+  // The midpoint's coordinates and welded normal, once per welded edge, so that every position
+  // index pair on that edge (duplicates along a seam) gets the same bits. Computed from the
+  // endpoints in welded-id order.
+  void place(const Corner& c, const Corner& d, EdgeRecord& rec) {
+    rec.new_vertex = out_.weld.count++;
+    const bool c_first = welded(c.p) < welded(d.p);
+    const int a = c_first ? c.p : d.p;
+    const int b = c_first ? d.p : c.p;
+    const Eigen::Vector3f pa = m_.positions[static_cast<std::size_t>(a)];
+    const Eigen::Vector3f pb = m_.positions[static_cast<std::size_t>(b)];
+    const Eigen::Vector3f mid = 0.5f * (pa + pb);
+    rec.position = mid;
+    if (normals_w_.empty()) return;
+    const Eigen::Vector3f na = normals_w_[static_cast<std::size_t>(welded(a))];
+    const Eigen::Vector3f nb = normals_w_[static_cast<std::size_t>(welded(b))];
+    const bool smooth = na != Eigen::Vector3f::Zero() && nb != Eigen::Vector3f::Zero();
+    if (smooth && options_.phong_shape != 0.0) {
+      // Phong tessellation: the mean of the midpoint's projections onto the endpoints' tangent
+      // planes, blended with the flat midpoint by the shape factor.
+      const Eigen::Vector3d m = mid.cast<double>();
+      const Eigen::Vector3d da = na.cast<double>();
+      const Eigen::Vector3d db = nb.cast<double>();
+      const Eigen::Vector3d on_a = m - (m - pa.cast<double>()).dot(da) * da;
+      const Eigen::Vector3d on_b = m - (m - pb.cast<double>()).dot(db) * db;
+      const double alpha = options_.phong_shape;
+      rec.position = ((1.0 - alpha) * m + alpha * 0.5 * (on_a + on_b)).cast<float>();
+    }
+    const Eigen::Vector3f sum = na + nb;
+    normals_w_.push_back(smooth && sum.norm() > 1e-12f ? Eigen::Vector3f(sum.normalized())
+                                                       : Eigen::Vector3f::Zero());
+  }
+
   Corner midpoint(const Corner& c, const Corner& d, EdgeRecord& rec) {
-    if (rec.new_vertex < 0) rec.new_vertex = out_.weld.count++;
+    if (rec.new_vertex < 0) place(c, d, rec);
     Corner m;
     bool inserted = false;
     m.p = positions_.insert(FlatHash::pair_key(c.p, d.p), static_cast<int>(m_.positions.size()),
                             &inserted);
     if (inserted) {
-      const Eigen::Vector3f p = 0.5f * (m_.positions[static_cast<std::size_t>(c.p)] +
-                                        m_.positions[static_cast<std::size_t>(d.p)]);
+      const Eigen::Vector3f p = rec.position;
       m_.positions.push_back(p);
       pixel_.push_back(project(p));
       out_.weld.id.push_back(rec.new_vertex);
@@ -240,6 +284,7 @@ class Subdivider {
     const Eigen::Vector3i p(a.p, b.p, c.p);
     const Eigen::Vector3i t(a.t, b.t, c.t);
     const Eigen::Vector3i n(a.n, b.n, c.n);
+    next_fresh_.push_back(first ? static_cast<int>(f) : static_cast<int>(m_.faces.size()));
     if (first) {
       m_.faces[f] = p;
       if (m_.has_uvs()) m_.uv_faces[f] = t;
@@ -331,17 +376,21 @@ class Subdivider {
   std::vector<std::int64_t> sat_;
   std::vector<EdgeRecord> records_;
   std::vector<Touched> touched_;
+  std::vector<int> fresh_;  // faces made or rewritten in the last round (all, at first)
+  std::vector<int> next_fresh_;
   FlatHash table_{16};
   FlatHash positions_{1024};
   FlatHash uvs_{1024};
   FlatHash normals_{1024};
+  std::vector<Eigen::Vector3f> normals_w_;  // per welded vertex (empty: flat midpoints)
 };
 
 }  // namespace
 
 SubdivisionResult subdivide_in_view(const Mesh& mesh, const Weld& weld, const Camera& camera,
                                     const Image& active, std::span<const std::uint8_t> selected,
-                                    const SubdivisionOptions& options) {
+                                    const SubdivisionOptions& options,
+                                    std::span<const Eigen::Vector3f> welded_normals) {
   if (weld.id.size() != mesh.positions.size()) {
     throw InputError("subdivide_in_view: the weld has " + std::to_string(weld.id.size()) +
                      " entries for " + std::to_string(mesh.positions.size()) + " positions");
@@ -355,16 +404,22 @@ SubdivisionResult subdivide_in_view(const Mesh& mesh, const Weld& weld, const Ca
     throw InputError("subdivide_in_view: the active mask must be H×W×1 of the camera's size");
   }
   if (!(options.max_edge_pixels > 0.0) || !std::isfinite(options.max_edge_pixels) ||
-      options.max_rounds < 0 || options.max_faces < 1) {
+      options.max_rounds < 0 || options.max_faces < 1 ||
+      !(options.phong_shape >= 0.0 && options.phong_shape <= 1.0)) {
     throw InputError(
-        "subdivide_in_view: max_edge_pixels must be positive, max_rounds ≥ 0, max_faces ≥ 1");
+        "subdivide_in_view: max_edge_pixels must be positive, max_rounds ≥ 0, max_faces ≥ 1, "
+        "phong_shape in [0, 1]");
+  }
+  if (!welded_normals.empty() && welded_normals.size() != static_cast<std::size_t>(weld.count)) {
+    throw InputError("subdivide_in_view: " + std::to_string(welded_normals.size()) +
+                     " welded normals for " + std::to_string(weld.count) + " welded vertices");
   }
   SubdivisionResult out;
   out.mesh = mesh;
   out.weld = weld;
   out.face_parent.resize(mesh.faces.size());
   std::iota(out.face_parent.begin(), out.face_parent.end(), 0);
-  Subdivider s(out, camera, active, selected, options);
+  Subdivider s(out, camera, active, selected, welded_normals, options);
   for (int r = 0; r < options.max_rounds; ++r) {
     const bool more = s.round();
     s.finish_round();

@@ -16,6 +16,15 @@
 // Scope. A face is in scope when the input face it descends from is marked in `selected` and the
 // pixel squares its projected bounding box overlaps contain a pixel of `active` (H×W×1, > 0.5).
 //
+// Positions. A midpoint lies on its edge, or, where both ends have a welded normal (a smooth
+// vertex: `welded_normals` nonzero), on the Phong-tessellated surface through the ends (Boubekeur
+// and Alexa, "Phong Tessellation", SIGGRAPH Asia 2008): the mean of the midpoint's projections on
+// the two tangent planes, blended with the straight midpoint by phong_shape. A coarse mesh shaded
+// with smooth normals then subdivides into the surface its shading shows instead of its facets
+// (bench/RESULTS.md, "displacement"); the new vertex's welded normal is the normalized mean of
+// its ends'. A vertex with a zero normal (a crease, or no normals given) keeps its edges straight.
+// Each welded edge's midpoint is computed once, so coincident positions stay bitwise equal.
+//
 // Attributes. A split edge gets one new position per distinct pair of position indices on it
 // (so duplicated seam positions stay duplicated, at bitwise-equal midpoints, and a single shared
 // position stays single), one new UV per distinct pair of UV indices (a seam edge gets its own
@@ -41,6 +50,7 @@ struct SubdivisionOptions {
   double max_edge_pixels = 1.0;        // split edges longer than this (projected, in pixels)
   std::int64_t max_faces = 2'000'000;  // growth cap on the total face count of the output
   int max_rounds = 24;
+  double phong_shape = 0.75;  // 0: straight midpoints; Boubekeur and Alexa's default 3/4
 };
 
 struct SubdivisionResult {
@@ -58,13 +68,15 @@ struct SubdivisionResult {
   bool cap_hit = false;
 };
 
-// See above. `weld` is weld_positions(mesh); `selected` has one entry per input face. The mesh
-// must satisfy sanitize_mesh's invariants (core/mesh_check.hpp). Throws InputError for a weld or
-// selection of the wrong size, an `active` image of another size than the camera's, or options out
-// of range (max_edge_pixels not positive, max_rounds < 0, max_faces < 1).
-[[nodiscard]] SubdivisionResult subdivide_in_view(const Mesh& mesh, const Weld& weld,
-                                                  const Camera& camera, const Image& active,
-                                                  std::span<const std::uint8_t> selected,
-                                                  const SubdivisionOptions& options = {});
+// See above. `weld` is weld_positions(mesh); `selected` has one entry per input face;
+// `welded_normals` is empty (straight midpoints) or has one unit-or-zero normal per welded vertex.
+// The mesh must satisfy sanitize_mesh's invariants (core/mesh_check.hpp). Throws InputError for a
+// weld, selection or normals of the wrong size, an `active` image of another size than the
+// camera's, or options out of range (max_edge_pixels not positive, max_rounds < 0, max_faces < 1,
+// phong_shape outside [0, 1]).
+[[nodiscard]] SubdivisionResult subdivide_in_view(
+    const Mesh& mesh, const Weld& weld, const Camera& camera, const Image& active,
+    std::span<const std::uint8_t> selected, const SubdivisionOptions& options = {},
+    std::span<const Eigen::Vector3f> welded_normals = {});
 
 }  // namespace e3d

@@ -281,7 +281,7 @@ TEST(Displacement, ThreadCountDoesNotChangeBytes) {
   });
   DisplacementOptions one;
   one.threads = 1;
-  one.target_edge_pixels = 3.0;  // fewer faces: this test is about the bytes
+  one.max_edge_pixels = 3.0;  // fewer faces: this test is about the bytes
   DisplacementOptions two = one;
   two.threads = 2;
   DisplacementState s1, s2;

@@ -215,6 +215,38 @@ TEST(Subdivision, CubeSeamsStayClosed) {
   expect_inside_parents(cube, r);
 }
 
+// On a coarse sphere with its exact normals, Phong midpoints land far closer to the sphere than
+// straight ones, and welded coincident positions still coincide.
+TEST(Subdivision, PhongMidpointsFollowTheShadingNormals) {
+  const Camera cam = make_camera(0, 0, 64, 0.6);
+  const Mesh sphere = make_icosphere(1, 0.5f);
+  const Weld weld = weld_positions(sphere);
+  std::vector<Eigen::Vector3f> normals(static_cast<std::size_t>(weld.count));
+  for (std::size_t i = 0; i < sphere.positions.size(); ++i) {
+    normals[static_cast<std::size_t>(weld.id[i])] = sphere.positions[i].normalized();
+  }
+  const Image active(64, 64, 1, 1.0f);
+  const std::vector<std::uint8_t> all(sphere.faces.size(), 1);
+  SubdivisionOptions o;
+  o.max_edge_pixels = 4.0;
+  const auto worst = [](const Mesh& m) {
+    double e = 0.0;
+    for (const auto& p : m.positions) e = std::max(e, std::abs(p.cast<double>().norm() - 0.5));
+    return e;
+  };
+  o.phong_shape = 0.0;
+  const SubdivisionResult flat = subdivide_in_view(sphere, weld, cam, active, all, o, normals);
+  o.phong_shape = 0.75;
+  const SubdivisionResult phong = subdivide_in_view(sphere, weld, cam, active, all, o, normals);
+  EXPECT_GT(worst(flat.mesh), 0.02);
+  EXPECT_LT(worst(phong.mesh), 0.5 * worst(flat.mesh));
+  EXPECT_EQ(edge_census(phong.mesh, phong.weld).boundary, 0);
+  EXPECT_EQ(weld_positions(phong.mesh).count, phong.weld.count);
+  EXPECT_THROW(
+      (void)subdivide_in_view(sphere, weld, cam, active, all, o, std::vector<Eigen::Vector3f>(3)),
+      InputError);
+}
+
 TEST(Subdivision, CapAndScope) {
   const Camera cam = make_camera(0, 0, 64, 0.5);
   const Mesh m = test::view_grid(cam, 0.4, 8, 1.5);

@@ -19,11 +19,12 @@
 //            refinement mask all ones
 // The displaced mesh is the next view's current mesh, with the state carried along. The first
 // row ("identity") runs view 1 with target = null and checks that the mesh comes back identical.
-// Columns: region |R| = unknowns, CG iterations, seconds of displace_view's sub-stages and of the
-// stages around it, faces in → out, vertices moved, step halvings of the flip guard, throughput
-// (unknowns per second of the solve), and the error against HQ at that view before → after it, over
-// the pixels foreground in both: median |z − z_HQ| in pixels, and the median angle between the
-// rendered normals in degrees.
+// Columns: region |R| = unknowns, CG iterations, wall seconds of displace_view's sub-stages, its
+// CPU seconds (all threads: on a busy machine the wall clock also counts other work), wall
+// seconds of the stages around it, faces in → out, vertices moved, step halvings of the flip guard,
+// throughput (unknowns per second of the solve), and the error against HQ at that view before →
+// after it, over the pixels foreground in both: median |z − z_HQ| in pixels, and the median angle
+// between the rendered normals in degrees.
 
 #include <omp.h>
 
@@ -32,6 +33,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <vector>
 
 #include "core/camera.hpp"
@@ -105,12 +107,14 @@ int main(int argc, char** argv) {
       omp_get_max_threads());
   std::printf(
       "| view | unknowns | CG | region s | solve s | subdiv s | move s | normals s | displace s "
+      "| cpu s "
       "| render s | l0 s | blend s | faces in → out | moved | halved | Mpx/s solve | depth err px "
-      "|\n");
+      "| normal err ° |\n");
   std::printf(
       "|------|---------:|---:|---------:|--------:|---------:|-------:|----------:|-----------:"
+      "|------:"
       "|---------:|-----:|--------:|---------------:|------:|-------:|------------:|-------------:|"
-      "\n");
+      "-------------:|\n");
 
   std::vector<std::pair<double, double>> angles;
   for (const double pitch : {0.0, 45.0, -45.0}) {
@@ -147,8 +151,10 @@ int main(int argc, char** argv) {
     const double t_blend = since(t0);
     const double err_before = median_depth_error(view.render, ref, ps);
     e3d::DisplacementState scratch = state;
+    const std::clock_t c0 = std::clock();
     const e3d::DisplacementResult r =
         e3d::displace_view(current, view, identity ? scratch : state, options);
+    const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
     const e3d::DisplacementStats& s = r.stats;
     const e3d::GBuffer after = e3d::MeshRenderer(r.mesh).render(cam);
     const double err_after = median_depth_error(after, ref, ps);
@@ -163,11 +169,12 @@ int main(int argc, char** argv) {
       std::snprintf(name, sizeof(name), "%d (%g,%g)", v + 1, yaw, pitch);
     }
     std::printf(
-        "| %s | %8lld | %2d | %8.3f | %7.3f | %8.3f | %6.3f | %9.3f | %10.3f | %8.3f | %4.2f | "
+        "| %s | %8lld | %2d | %8.3f | %7.3f | %8.3f | %6.3f | %9.3f | %10.3f | %5.2f | %8.3f | "
+        "%4.2f | "
         "%7.3f | %lld → %lld%s | %lld | %lld | %11.2f | %.3f → %.3f | %.2f → %.2f |\n",
         name, static_cast<long long>(s.region_pixels), s.cg_iterations, s.seconds_region,
         s.seconds_solve, s.seconds_subdivide, s.seconds_move, s.seconds_normals, s.seconds_total,
-        t_render, t_l0, t_blend, static_cast<long long>(s.faces_in),
+        cpu, t_render, t_l0, t_blend, static_cast<long long>(s.faces_in),
         static_cast<long long>(s.faces_out), s.cap_hit ? " (cap)" : "",
         static_cast<long long>(s.vertices_moved), static_cast<long long>(s.flip_halvings),
         s.seconds_solve > 0.0 ? 1e-6 * static_cast<double>(s.region_pixels) / s.seconds_solve : 0.0,

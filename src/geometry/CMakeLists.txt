@@ -34,6 +34,7 @@ target_sources(elevate3d_geometry PRIVATE
   change_region.cpp
   residual_integration.cpp
   mesh_topology.cpp
+  welded_normals.cpp
   subdivision.cpp
   displacement.cpp
 )

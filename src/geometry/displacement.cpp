@@ -14,6 +14,7 @@
 #include "geometry/mesh_topology.hpp"
 #include "geometry/residual_integration.hpp"
 #include "geometry/subdivision.hpp"
+#include "geometry/welded_normals.hpp"
 
 namespace e3d {
 namespace {
@@ -115,148 +116,6 @@ std::vector<int> faces_touching(const Mesh& m, const Weld& weld,
         break;
       }
     }
-  }
-  return out;
-}
-
-// Corner normals around the welded vertices in `dirty`, from the displaced faces. Corners at one
-// vertex whose old normals agree (within kSameNormal: one smooth group, possibly split over
-// duplicated seam positions) get one area-weighted normal; different normals at a vertex (a hard
-// edge) stay different groups. A normal index used only by one group is overwritten; one shared
-// with corners outside the group keeps its value for them, and the group gets a new normal.
-constexpr double kSameNormal = 0.9999;  // cosine: about 0.8°
-
-void recompute_normals(Mesh& m, const Weld& weld, const std::vector<std::uint8_t>& dirty) {
-  struct CornerRef {
-    int welded;
-    int face;
-    int k;
-  };
-  std::vector<CornerRef> corners;
-  for (std::size_t f = 0; f < m.faces.size(); ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const int w = weld.id[static_cast<std::size_t>(m.faces[f][k])];
-      if (dirty[static_cast<std::size_t>(w)]) corners.push_back({w, static_cast<int>(f), k});
-    }
-  }
-  // By vertex, then face order: the grouping below is then deterministic.
-  std::stable_sort(corners.begin(), corners.end(),
-                   [](const CornerRef& a, const CornerRef& b) { return a.welded < b.welded; });
-  std::vector<int> uses(m.normals.size(), 0);
-  for (const auto& t : m.normal_faces) {
-    for (int k = 0; k < 3; ++k) ++uses[static_cast<std::size_t>(t[k])];
-  }
-  const auto old_normal = [&](const CornerRef& c) {
-    return m
-        .normals[static_cast<std::size_t>(m.normal_faces[static_cast<std::size_t>(c.face)][c.k])]
-        .cast<double>();
-  };
-  struct Group {
-    Eigen::Vector3d old_value;
-    Eigen::Vector3d sum;
-    std::vector<int> members;  // indices into corners
-  };
-  struct Write {
-    std::vector<int> members;
-    Eigen::Vector3f value;
-  };
-  std::vector<Write> writes;
-  std::vector<Group> groups;
-  for (std::size_t s = 0; s < corners.size();) {
-    std::size_t e = s;
-    while (e < corners.size() && corners[e].welded == corners[s].welded) ++e;
-    groups.clear();
-    for (std::size_t i = s; i < e; ++i) {
-      const Eigen::Vector3d n = old_normal(corners[i]);
-      Group* g = nullptr;
-      for (Group& candidate : groups) {
-        if (candidate.old_value.dot(n) > kSameNormal * candidate.old_value.norm() * n.norm()) {
-          g = &candidate;
-          break;
-        }
-      }
-      if (g == nullptr) g = &groups.emplace_back(Group{n, Eigen::Vector3d::Zero(), {}});
-      g->sum += cross_of(m, m.faces[static_cast<std::size_t>(corners[i].face)]);
-      g->members.push_back(static_cast<int>(i));
-    }
-    for (Group& g : groups) {
-      const double len = g.sum.norm();
-      if (len > 0.0 && std::isfinite(len)) {
-        writes.push_back({std::move(g.members), (g.sum / len).cast<float>()});
-      }
-    }
-    s = e;
-  }
-  // All groups are formed from the old values before any is written.
-  std::vector<int> in_group;
-  for (const Write& w : writes) {
-    in_group.clear();
-    for (const int i : w.members) {
-      const CornerRef& c = corners[static_cast<std::size_t>(i)];
-      in_group.push_back(m.normal_faces[static_cast<std::size_t>(c.face)][c.k]);
-    }
-    std::sort(in_group.begin(), in_group.end());
-    int fresh = -1;
-    for (std::size_t a = 0; a < in_group.size();) {
-      std::size_t b = a;
-      while (b < in_group.size() && in_group[b] == in_group[a]) ++b;
-      const int index = in_group[a];
-      if (static_cast<int>(b - a) == uses[static_cast<std::size_t>(index)]) {
-        m.normals[static_cast<std::size_t>(index)] = w.value;
-      } else {
-        if (fresh < 0) {
-          fresh = static_cast<int>(m.normals.size());
-          m.normals.push_back(w.value);
-        }
-        for (const int i : w.members) {
-          const CornerRef& c = corners[static_cast<std::size_t>(i)];
-          int& slot = m.normal_faces[static_cast<std::size_t>(c.face)][c.k];
-          if (slot == index) slot = fresh;
-        }
-      }
-      a = b;
-    }
-  }
-}
-
-// Per welded vertex of `mesh`: its shading normal where all its corners agree on one (within
-// kSameNormal), else zero (a crease, or a seam whose sides shade differently). The corners' normals
-// are the mesh's, or, without normals, the area-weighted normals per position that MeshRenderer
-// computes.
-std::vector<Eigen::Vector3f> shading_normals(const Mesh& mesh, const Weld& weld) {
-  std::vector<Eigen::Vector3d> per_position;
-  if (!mesh.has_normals()) {
-    per_position.assign(mesh.positions.size(), Eigen::Vector3d::Zero());
-    for (const auto& t : mesh.faces) {
-      const Eigen::Vector3d n = cross_of(mesh, t);
-      for (int k = 0; k < 3; ++k) per_position[static_cast<std::size_t>(t[k])] += n;
-    }
-  }
-  const auto nw = static_cast<std::size_t>(weld.count);
-  std::vector<Eigen::Vector3d> first(nw, Eigen::Vector3d::Zero());
-  std::vector<std::uint8_t> kind(nw, 0);  // 0 unseen, 1 smooth so far, 2 crease
-  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const auto p = static_cast<std::size_t>(mesh.faces[f][k]);
-      const Eigen::Vector3d n =
-          mesh.has_normals()
-              ? mesh.normals[static_cast<std::size_t>(mesh.normal_faces[f][k])].cast<double>()
-              : per_position[p];
-      const double len = n.norm();
-      const auto v = static_cast<std::size_t>(weld.id[p]);
-      if (!(len > 0.0) || !std::isfinite(len)) {
-        kind[v] = 2;
-      } else if (kind[v] == 0) {
-        first[v] = n / len;
-        kind[v] = 1;
-      } else if (kind[v] == 1 && !(first[v].dot(n / len) > kSameNormal)) {
-        kind[v] = 2;
-      }
-    }
-  }
-  std::vector<Eigen::Vector3f> out(nw, Eigen::Vector3f::Zero());
-  for (std::size_t v = 0; v < nw; ++v) {
-    if (kind[v] == 1) out[v] = first[v].cast<float>();
   }
   return out;
 }
@@ -481,7 +340,7 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
   sub_options.phong_shape = options.phong_shape;
   const Weld input_weld = weld_positions(mesh);
   const std::vector<Eigen::Vector3f> smooth = options.phong_shape > 0.0
-                                                  ? shading_normals(mesh, input_weld)
+                                                  ? welded_shading_normals(mesh, input_weld)
                                                   : std::vector<Eigen::Vector3f>{};
   SubdivisionResult sub =
       subdivide_in_view(mesh, input_weld, camera, active, selected, sub_options, smooth);
@@ -654,7 +513,7 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
             weld.id[static_cast<std::size_t>(m.faces[static_cast<std::size_t>(f)][k])])] = 1;
       }
     }
-    recompute_normals(m, weld, dirty);
+    recompute_corner_normals(m, weld, dirty);
   }
   st.seconds_normals = seconds_since(t0);
 

@@ -2,7 +2,8 @@
 // Fusion by residual displacement, the default fusion (DESIGN.md section 6, "Fusion, default:
 // residual displacement"; issue 16). One refined view changes only what it asks for: the residual
 // between its target normals and what the same normal pipeline makes of the mesh's own render is
-// integrated into a depth change Δz on a change region R (geometry/residual_integration.hpp), the
+// integrated into a depth change Δz on a change region R (geometry/change_region.hpp,
+// geometry/residual_integration.hpp), the
 // faces under R are subdivided where Δz has detail to carry (geometry/subdivision.hpp), and the
 // visible vertices in R move along the view ray by φ·Δz. A view whose models return the render's
 // normals changes nothing, bit for bit. The paper's fusion (screened Poisson of all patches,
@@ -18,8 +19,9 @@
 //              subject to the rules below
 //   normals    corner normals around moved vertices recomputed (where the mesh has normals)
 //
-// Which vertices move. A welded vertex v projects to the pixel q (the one containing it). It moves
-// when q ∈ R and
+// Which vertices move. A welded vertex v projects to the pixel q (the one containing it; for a
+// Phong midpoint, the one containing its place on the input's facets, which the render saw). It
+// moves when q ∈ R and
 //   - it is seen there: its depth is within (depth_tolerance_pixels + the render's slope at q)
 //     pixels of the rendered depth at q, and its area-weighted normal faces the same way as the
 //     face hit at q (so a back surface, however thin the part, is never moved by a front view);
@@ -33,11 +35,10 @@
 //   - thickness: moving away from the camera, δ_v ≤ max_thickness_fraction × (far − depth(v)),
 //     with `far` the depth of the far side along the same ray (the first hit of the opposite
 //     camera, opposite_camera()); none where that far hit is not turned away from the view (an
-//     open sheet's far hit is the sheet itself). The far side is the last surface along the ray,
-//     so a thin part in front of another part is bounded by the part behind it, not by its own
-//     back: there only the flip guard and the visibility rule protect it.
-//     With the default ½, two opposite views can never push the two sides of a thin part through
-//     each other.
+//     open sheet's far hit is the sheet itself). With the default ½, two opposite views can never
+//     push the two sides of a thin part through each other. The far side is the last surface
+//     along the ray, so a thin part in front of another part is bounded by the part behind it, not
+//     by its own back: there only the flip guard and the visibility rule protect it.
 //   - flips: a face whose normal would reverse (n_new · n_old ≤ 0) halves the steps of its moving
 //     vertices; repeated max_flip_halvings times, then the steps of vertices of faces still
 //     flipping are set to 0 until none flips.
@@ -61,7 +62,7 @@
 namespace e3d {
 
 struct DisplacementOptions {
-  // Change region (geometry/residual_integration.hpp, ChangeRegionOptions).
+  // Change region (geometry/change_region.hpp, ChangeRegionOptions).
   double min_cosine = 0.35;
   int margin_pixels = 3;
   int feather_pixels = 4;
@@ -74,7 +75,8 @@ struct DisplacementOptions {
   // Resolution: faces are refined where |g| (pixel slope) or |Δz| (pixels) exceeds epsilon, until
   // their projected edges are at most max_edge_pixels; the mesh never exceeds max_faces. Midpoint
   // splits leave edges between half and all of max_edge_pixels: with 2, 1–2 px, about 2.3 faces
-  // per changed pixel on spot (1.5: 3.8, 1.0: 7 and the 2M cap at 1024²; bench/RESULTS.md).
+  // per changed pixel on spot (1.5: 3.8; 1.0: the 2M cap in the first 1024² view;
+  // bench/RESULTS.md).
   double epsilon = 0.05;
   double max_edge_pixels = 2.0;
   // Midpoints on the Phong-tessellated surface of the shading normals (geometry/subdivision.hpp)
@@ -105,8 +107,9 @@ struct DisplacementView {
   Image null_normals;
   // H×W×1 refinement mask of the planner, > 0.5 = refine.
   Image refine_mask;
-  // Optional render of the same mesh at opposite_camera(render.camera) for the thickness guard.
-  // Empty (no face ids): displace_view renders it when some vertex moves away from the camera.
+  // Optional render of the same mesh at opposite_camera(render.camera) for the thickness guard
+  // (the loop has the mesh's MeshRenderer already). Empty (no face ids): displace_view builds a
+  // renderer and renders it when some vertex moves away from the camera.
   GBuffer far_render;
 };
 
@@ -164,13 +167,14 @@ struct DisplacementResult {
 // whose rays are those of `camera` reversed: its first hit along a pixel's ray is the far side.
 [[nodiscard]] Camera opposite_camera(const Camera& camera);
 
-// One view's displacement of `mesh` (see above). `state` is updated in place (and extended to the
-// new positions). When target and null normals are bitwise equal on R, or Δz is 0 everywhere,
-// the returned mesh is `mesh` (every array equal), no face is split and `state` is unchanged.
-// Throws InputError for: image layers whose sizes do not match the render's camera, a render that
-// is not of `mesh` (a face id out of range), a state whose size is neither 0 nor the position
-// count, options out of range, a non-finite or zero normal on R; and what MeshRenderer throws
-// when it renders the far side. SolverError when the solve meets non-finite values.
+// One view's displacement of `mesh` (see above). `state` is updated in place: extended to the new
+// positions unless it was empty and nothing moved (empty stays valid for any mesh). When target and
+// null normals are bitwise equal on R, or Δz is 0 everywhere, the returned mesh is `mesh` (every
+// array equal), no face is split and `state` is unchanged. Throws InputError for: image layers
+// whose sizes do not match the render's camera, a render that is not of `mesh` (a face id out of
+// range), a state whose size is neither 0 nor the position count, options out of range, a
+// non-finite or zero normal on R; and what MeshRenderer throws when it renders the far side.
+// SolverError when the solve meets non-finite values.
 [[nodiscard]] DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
                                                DisplacementState& state,
                                                const DisplacementOptions& options = {});

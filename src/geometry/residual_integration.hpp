@@ -7,8 +7,8 @@
 // Units and signs are those of geometry/bini.hpp: pixel units (a pixel step is 1, depths are
 // depth / pixel_size), column c to the right and row r down, depth larger is farther, so a
 // view-space unit normal n gives the depth slopes
-//     s_u(n) = ∂z/∂c =  n_x / max(n_z, min_normal_z),   s_v(n) = ∂z/∂r = −n_y / max(n_z,
-//     min_normal_z)
+//     s_u(n) = ∂z/∂c =  n_x / max(n_z, min_normal_z)
+//     s_v(n) = ∂z/∂r = −n_y / max(n_z, min_normal_z)
 // (DESIGN.md writes the same with x right, y up as ∇(n) = (−n_x/n_z, −n_y/n_z) for the height
 // toward the camera). Converting Δz to world units (× pixel_size(camera)) is the caller's, done
 // in one place (geometry/displacement.cpp).
@@ -69,11 +69,13 @@ struct ResidualSolveResult {
 // Why not the bilateral reweighting: its job is to let depth jump at discontinuities, and R
 // excludes those by construction; the quadratic energy is linear in g, so a zero right-hand side
 // gives Δz = 0 exactly (CG starting at 0 stops before its first step) and one solve suffices
-// (BiNI needs 10–60). The Dirichlet boundary makes the system positive definite, so no gauge.
+// (BiNI needs 7–65 on the maps of bench/RESULTS.md). The Dirichlet boundary makes the system
+// positive definite, so no gauge.
 //
 // Solver: CG preconditioned with a V-cycle of unsmoothed-aggregation multigrid on the region's
-// bounding box (2×2 aggregates, Galerkin coarse operators, damped Jacobi), as integrate_bini's
-// default, with fixed-block reductions (identical bytes for any thread count). Throws InputError
+// bounding box (2×2 aggregates, Galerkin coarse operators, damped Jacobi, coarse corrections
+// over-corrected by 1.5, the coarsest level solved exactly), as integrate_bini's default, with
+// fixed-block reductions (identical bytes for any thread count). Throws InputError
 // for mismatched shapes or options out of range; SolverError when CG meets non-finite values.
 // An empty region returns Δz = 0 with 0 unknowns.
 [[nodiscard]] ResidualSolveResult integrate_residual(const ResidualGradients& g,

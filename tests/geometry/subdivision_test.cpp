@@ -12,6 +12,7 @@
 #include "core/error.hpp"
 #include "core/primitives.hpp"
 #include "geometry/mesh_topology.hpp"
+#include "geometry/welded_normals.hpp"
 #include "render/gbuffer.hpp"
 #include "seam_checks.hpp"
 #include "view_fixture.hpp"
@@ -136,6 +137,57 @@ TEST(MeshTopology, LocksBoundaryNonManifoldAndBowtieVertices) {
   const auto bl = locked_vertices(b, bw, ids);
   EXPECT_EQ(bl[0], 1) << "the shared apex joins two fans";
   EXPECT_EQ(bl[1] + bl[2], 0);
+}
+
+// Two halves of a plane share a seam of duplicated positions with equal normals: smooth there,
+// and after a seam vertex moves both copies get one new normal. A cube's corners are creases and
+// stay hard.
+TEST(WeldedNormals, SmoothSeamsStaySmoothAndHardEdgesHard) {
+  const Camera cam = make_camera(0, 0, 32, 0.5);
+  Mesh m = test::view_rect(cam, -0.4, 0.0, -0.4, 0.4, 2, 1.5);
+  test::append(m, test::view_rect(cam, 0.0, 0.4, -0.4, 0.4, 2, 1.5));
+  const Weld w = weld_positions(m);
+  EXPECT_EQ(w.count, 15);
+  const std::vector<Eigen::Vector3f> smooth = welded_shading_normals(m, w);
+  for (const auto& n : smooth) EXPECT_NEAR(n.norm(), 1.0f, 1e-6f);
+  // Position 5 (left half, x = 0, middle row) and its copy 12 in the right half.
+  ASSERT_EQ(w.id[5], w.id[12]);
+  const Eigen::Vector3f lift = (-view_direction(cam)).cast<float>() * 0.05f;
+  m.positions[5] += lift;
+  m.positions[12] += lift;
+  std::vector<std::uint8_t> dirty(static_cast<std::size_t>(w.count), 1);
+  const auto before = m.normals;
+  recompute_corner_normals(m, w, dirty);
+  // Seam vertex 2 (top of the seam; its copy is 9) is next to the lifted one: it tilts, both
+  // copies alike.
+  ASSERT_EQ(w.id[2], w.id[9]);
+  EXPECT_EQ(m.normals[5], m.normals[12]) << "a smooth seam would shade with a crease";
+  EXPECT_EQ(m.normals[2], m.normals[9]) << "a smooth seam would shade with a crease";
+  EXPECT_LT(m.normals[2].dot(before[2]), 0.999f)
+      << "a neighbour of the moved vertex kept its normal";
+  EXPECT_EQ(m.normals[0], before[0]) << "a corner far from the move changed";
+
+  Mesh cube = make_cube(1.0f);
+  const Weld cw = weld_positions(cube);
+  for (const auto& n : welded_shading_normals(cube, cw)) EXPECT_EQ(n, Eigen::Vector3f::Zero());
+  for (std::size_t i = 0; i < cube.positions.size(); ++i) {
+    if (cw.id[i] == cw.id[0]) cube.positions[i] *= 1.2f;  // pull one corner out
+  }
+  recompute_corner_normals(cube, cw, std::vector<std::uint8_t>(8, 1));
+  std::vector<Eigen::Vector3f> at_corner;
+  for (std::size_t f = 0; f < cube.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      if (cw.id[static_cast<std::size_t>(cube.faces[f][k])] == cw.id[0]) {
+        at_corner.push_back(cube.normals[static_cast<std::size_t>(cube.normal_faces[f][k])]);
+      }
+    }
+  }
+  ASSERT_GE(at_corner.size(), 3u);
+  float least = 1.0f;
+  for (const auto& p : at_corner) {
+    for (const auto& q : at_corner) least = std::min(least, p.dot(q));
+  }
+  EXPECT_LT(least, 0.5f) << "the cube's hard edges were smoothed over";
 }
 
 // A textured plane refined everywhere: edges end at most max_edge_pixels long, the split is

@@ -45,7 +45,8 @@
 // Coincident positions (duplicates along seams) move as one, to bitwise-equal coordinates.
 //
 // Units. Images are pixel-grid images of view.render.camera; Δz is integrated in pixel units and
-// converted to world units (× pixel_size(camera)) in one place, where the steps are made.
+// converted to world units (× pixel_size(camera)) only where the steps are made (and for the
+// reported delta_depth image).
 //
 // Determinism. The same inputs give the same bytes whatever the OpenMP thread count (the solve
 // reduces in fixed blocks; everything else is element-wise or sequential).

@@ -44,6 +44,7 @@ struct RefineArgs {
   std::optional<std::string> device;
   std::optional<std::string> method;
   std::optional<int> max_views;
+  std::optional<int> threads;
   std::optional<std::int64_t> export_faces;
   bool texture_only = false;
   bool geometry_only = false;
@@ -56,7 +57,7 @@ struct RefineArgs {
   // Whether any option sets a config value (a resume without any reuses the stored config).
   [[nodiscard]] bool sets_config() const {
     return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || reference ||
-           resolution || device || method || max_views || export_faces || texture_only ||
+           resolution || device || method || max_views || threads || export_faces || texture_only ||
            geometry_only || no_depth_prior;
   }
 };
@@ -252,6 +253,7 @@ RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) 
   if (args.device) config.run.device = *args.device;
   if (args.method) set_config_value(config, "run.method", *args.method);
   if (args.max_views) set_config_value(config, "run.max_views", std::to_string(*args.max_views));
+  if (args.threads) set_config_value(config, "run.threads", std::to_string(*args.threads));
   if (args.export_faces) {
     set_config_value(config, "export.faces", std::to_string(*args.export_faces));
   }
@@ -354,6 +356,9 @@ Command add_refine(CLI::App& app) {
   app.add_option("--device", args->device, "Reserved for served backends (run.device)");
   app.add_option("--method", args->method, "hfs | sdedit | nc-sdedit (run.method)");
   app.add_option("--max-views", args->max_views, "Stop after N refined views (run.max_views)");
+  app.add_option("--threads", args->threads,
+                 "Threads for the whole run (run.threads; 0: all cores); the result is the same "
+                 "for any count");
   app.add_option("--export-faces", args->export_faces, "Faces of the exported mesh (export.faces)");
   app.add_flag("--texture-only", args->texture_only,
                "No geometry step; keep the input's UVs, topology and materials");

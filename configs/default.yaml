@@ -14,6 +14,7 @@ run:
   geometry_only: false  # bool: ablation: the refined image is replaced by the render
   depth_prior: true  # bool: false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)
   max_views: 0  # int: stop after this many refined views; 0: when the planner stops
+  threads: 0  # int: OpenMP threads for the whole run (0: all cores); the result is the same for any count
 
 remote:
   vae_encode: "flux_vae_encode"  # string: served model: image → latent (contract.hpp)
@@ -75,6 +76,14 @@ geometry:
   filter_erosion: 3  # int: reliability filter: erosion side, odd (3)
 
 fusion:
+  method: displacement  # displacement|poisson: displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the paper's whole-mesh screened Poisson (the keys below it)
+  min_cosine: 0.35  # float: displacement: a view changes pixels whose camera cosine is at least this (0.35)
+  margin_pixels: 3  # int: displacement: the change region keeps this far from silhouettes and depth steps (3)
+  feather_pixels: 4  # int: displacement: width of the feather across the change region's border (4)
+  epsilon: 0.05  # float: displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)
+  max_edge_pixels: 2  # float: displacement: subdivide until projected edges are at most this long (2)
+  max_faces: 2000000  # int: displacement: cap of the refined mesh's faces (2M; the log says when it bites)
+  phong_shape: 0  # float: displacement: new midpoints on the Phong surface of the normals (0: on the facets)
   frontal_cosine: 0.1  # float: faces seen with |n·d| at least this are replaced (0.1)
   min_island_fraction: 0.05  # float: patch islands below this fraction of the diagonal dropped (0.05)
   merge_distance: 1e-06  # float: merge vertices closer than this fraction of the diagonal (1e-6)
@@ -90,6 +99,7 @@ texture:
   depth_tolerance_pixels: 2  # float: projection occlusion tolerance in pixels of the view
 
 export:
+  keep_uvs: true  # bool: displacement fusion: export the input's UV layout and materials, textures re-baked at their sizes (false: a new atlas)
   faces: 100000  # int: decimate the result to at most this many faces (100k)
   resolution: 4096  # int: baked texture size (4096)
   gutter: 4  # int: atlas gutter in texels (4)

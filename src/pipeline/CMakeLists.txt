@@ -11,7 +11,7 @@ target_sources(elevate3d_pipeline PRIVATE refine.cpp)
 target_link_libraries(elevate3d_pipeline
   PUBLIC elevate3d_texture elevate3d_views
   PRIVATE elevate3d_geometry elevate3d_backends elevate3d_io elevate3d_render
-          nlohmann_json::nlohmann_json spdlog::spdlog opencv_core opencv_imgproc)
+          nlohmann_json::nlohmann_json spdlog::spdlog opencv_core opencv_imgproc OpenMP::OpenMP_CXX)
 # `elevate3d benchmark` (issue 7): degrade, refine with variants, evaluate, aggregate.
 target_sources(elevate3d_pipeline PRIVATE benchmark.cpp benchmark_tables.cpp)
 target_link_libraries(elevate3d_pipeline PUBLIC elevate3d_eval)

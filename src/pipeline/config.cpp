@@ -209,6 +209,9 @@ std::vector<Entry> make_entries() {
   t.push_back(int_entry(
       "run.max_views", [](Config & c) -> auto& { return c.run.max_views; }, 0, kIntMax,
       "stop after this many refined views; 0: when the planner stops"));
+  t.push_back(int_entry(
+      "run.threads", [](Config & c) -> auto& { return c.run.threads; }, 0, 1024,
+      "OpenMP threads for the whole run (0: all cores); the result is the same for any count"));
   // ---- remote (issue 8; models/remote/contract.hpp): model names, timeouts, retries, token
   t.push_back(string_entry(
       "remote.vae_encode", [](Config & c) -> auto& { return c.remote.vae_encode; },
@@ -379,6 +382,32 @@ std::vector<Entry> make_entries() {
       "geometry.filter_erosion", [](Config & c) -> auto& { return c.geometry.filter_erosion; }, 1,
       99, "reliability filter: erosion side, odd (3)"));
   // ---- fusion (DESIGN.md section 6)
+  t.push_back(choice_entry(
+      "fusion.method", [](Config & c) -> auto& { return c.fusion.method; },
+      {"displacement", "poisson"},
+      "displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the "
+      "paper's whole-mesh screened Poisson (the keys below it)"));
+  t.push_back(float_entry(
+      "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.min_cosine; }, 0.0, 1.0,
+      "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));
+  t.push_back(int_entry(
+      "fusion.margin_pixels", [](Config & c) -> auto& { return c.fusion.margin_pixels; }, 0, 256,
+      "displacement: the change region keeps this far from silhouettes and depth steps (3)"));
+  t.push_back(int_entry(
+      "fusion.feather_pixels", [](Config & c) -> auto& { return c.fusion.feather_pixels; }, 0, 256,
+      "displacement: width of the feather across the change region's border (4)"));
+  t.push_back(float_entry(
+      "fusion.epsilon", [](Config & c) -> auto& { return c.fusion.epsilon; }, 0.0, 1e3,
+      "displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)"));
+  t.push_back(float_entry(
+      "fusion.max_edge_pixels", [](Config & c) -> auto& { return c.fusion.max_edge_pixels; }, 0.25,
+      1e4, "displacement: subdivide until projected edges are at most this long (2)"));
+  t.push_back(int_entry(
+      "fusion.max_faces", [](Config & c) -> auto& { return c.fusion.max_faces; }, 4, 500'000'000,
+      "displacement: cap of the refined mesh's faces (2M; the log says when it bites)"));
+  t.push_back(float_entry(
+      "fusion.phong_shape", [](Config & c) -> auto& { return c.fusion.phong_shape; }, 0.0, 1.0,
+      "displacement: new midpoints on the Phong surface of the normals (0: on the facets)"));
   t.push_back(float_entry(
       "fusion.frontal_cosine", [](Config & c) -> auto& { return c.fusion.frontal_cosine; }, 0.0,
       1.0, "faces seen with |n·d| at least this are replaced (0.1)"));
@@ -417,6 +446,10 @@ std::vector<Entry> make_entries() {
       [](Config & c) -> auto& { return c.texture.depth_tolerance_pixels; }, 0.0, 1e4,
       "projection occlusion tolerance in pixels of the view"));
   // ---- export (DESIGN.md section 7)
+  t.push_back(bool_entry(
+      "export.keep_uvs", [](Config & c) -> auto& { return c.output.keep_uvs; },
+      "displacement fusion: export the input's UV layout and materials, textures re-baked at "
+      "their sizes (false: a new atlas)"));
   t.push_back(int_entry(
       "export.faces", [](Config & c) -> auto& { return c.output.faces; }, 4, 100'000'000,
       "decimate the result to at most this many faces (100k)"));

@@ -35,6 +35,7 @@ struct RefineConfig {
     bool geometry_only = false;
     bool depth_prior = true;  // false: λ1 = λ2 = 0 (the paper's Fig. 12 ablation)
     int max_views = 0;        // 0: until the planner stops
+    int threads = 0;          // OpenMP threads for the whole run (0: all cores); same bytes
   } run;
   struct Remote {  // the remote backend (models/remote/remote_backend.hpp, issue 8)
     std::string vae_encode = "flux_vae_encode";
@@ -99,6 +100,16 @@ struct RefineConfig {
     int filter_erosion = 3;
   } geometry;
   struct Fusion {
+    // displacement (default): residual displacement of the views' changes only
+    // (geometry/displacement.hpp); poisson: the paper's whole-mesh screened Poisson.
+    std::string method = "displacement";
+    double min_cosine = 0.35;            // displacement: change region's least camera cosine
+    int margin_pixels = 3;               // displacement: distance from silhouettes and steps
+    int feather_pixels = 4;              // displacement: feather of the region's border
+    double epsilon = 0.05;               // displacement: residual (pixels) that asks for resolution
+    double max_edge_pixels = 2.0;        // displacement: subdivision until edges are this long
+    std::int64_t max_faces = 2'000'000;  // displacement: cap of the mesh's faces
+    double phong_shape = 0.0;            // displacement: Phong midpoints (0: on the facets)
     double frontal_cosine = 0.1;
     double min_island_fraction = 0.05;
     double merge_distance = 1e-6;
@@ -114,6 +125,9 @@ struct RefineConfig {
     double depth_tolerance_pixels = 2.0;
   } texture;
   struct Export {
+    // With the displacement fusion, export the input's own UV layout and materials (decimated,
+    // textures re-baked at their sizes) instead of a new atlas.
+    bool keep_uvs = true;
     std::int64_t faces = 100'000;
     int resolution = 4096;
     int gutter = 4;

@@ -1,5 +1,6 @@
 #include "pipeline/refine.hpp"
 
+#include <omp.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -22,10 +23,12 @@
 #include "diffusion/sampler.hpp"
 #include "diffusion/schedule.hpp"
 #include "geometry/bini.hpp"
+#include "geometry/displacement.hpp"
 #include "geometry/fusion.hpp"
 #include "geometry/l0_smoothing.hpp"
 #include "geometry/normal_blend.hpp"
 #include "geometry/reliability_filter.hpp"
+#include "geometry/simplify.hpp"
 #include "geometry/unproject.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/run_state.hpp"
@@ -43,6 +46,22 @@ using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
+
+// run.threads for every OpenMP region of the run, the caller's count restored afterwards. The
+// result does not depend on it (reductions run in fixed blocks or sequentially; Poisson, whose
+// sums are scheduling-dependent, keeps one thread).
+class ThreadCount {
+ public:
+  explicit ThreadCount(int threads) : previous_(omp_get_max_threads()) {
+    if (threads > 0) omp_set_num_threads(threads);
+  }
+  ~ThreadCount() { omp_set_num_threads(previous_); }
+  ThreadCount(const ThreadCount&) = delete;
+  ThreadCount& operator=(const ThreadCount&) = delete;
+
+ private:
+  int previous_;
+};
 
 // The seed of view `order`: the run's seed mixed with the view index (DESIGN.md section 2), so
 // that a run is reproducible and every view draws its own stream (splitmix64 finalizer).
@@ -170,6 +189,7 @@ constexpr const char* kReferenceRaw = "reference.rawimg";
 constexpr const char* kReferenceDepthRaw = "reference_depth.rawimg";
 constexpr const char* kPatchRaw = "patch.rawmesh";
 constexpr const char* kMeshRaw = "mesh.rawmesh";
+constexpr const char* kDisplacementState = "displacement.state";
 
 // ---- The loop's state.
 
@@ -202,6 +222,21 @@ BackendConfig backend_config(const RefineConfig& c, const Similarity& to_unit) {
   return bc;
 }
 
+// The residual-displacement fusion's options (geometry/displacement.hpp) from the fusion.* keys.
+DisplacementOptions displacement_options(const RefineConfig& c) {
+  DisplacementOptions o;
+  o.min_cosine = c.fusion.min_cosine;
+  o.margin_pixels = c.fusion.margin_pixels;
+  o.feather_pixels = c.fusion.feather_pixels;
+  o.epsilon = c.fusion.epsilon;
+  o.max_edge_pixels = c.fusion.max_edge_pixels;
+  o.max_faces = c.fusion.max_faces;
+  o.phong_shape = c.fusion.phong_shape;
+  return o;
+}
+
+bool displacement_fusion(const RefineConfig& c) { return c.fusion.method == "displacement"; }
+
 struct Loop {
   Loop(const RefineConfig& c, const fs::path& dir, const RefineCallbacks& cb)
       : config(c),
@@ -209,7 +244,8 @@ struct Loop {
         callbacks(cb),
         resolution(c.run.resolution),
         geometry(!c.run.texture_only),
-        projection(projection_options(c)) {}
+        projection(projection_options(c)),
+        refined_projection(projection) {}
 
   const RefineConfig& config;
   const fs::path& run_dir;
@@ -221,6 +257,7 @@ struct Loop {
   std::shared_ptr<const MeshRenderer> renderer;  // of `current`
   std::optional<ViewPlanner> planner;
   ProjectionTexture projection;
+  RefinedProjection refined_projection;  // of `projection`: shown over a textured mesh
   std::vector<Camera> projection_cameras;
   std::vector<Mesh> patches;
   std::vector<Camera> patch_cameras;
@@ -232,6 +269,9 @@ struct Loop {
   int superseded_fusion = -1;
   // The run's models, built once (backends/registry.hpp) and used by every view.
   std::unique_ptr<Backend> backend;
+  // Displacement fusion: which view moved each position last (geometry/displacement.hpp).
+  DisplacementState displacement;
+  bool warned_face_cap = false;
 };
 
 // What one refined view produced (empty layers where a stage did not run).
@@ -240,7 +280,8 @@ struct ViewWork {
   ViewAssessment assessment;
   Camera camera;
   Image render_rgb, refined_rgb, refined;
-  Image pred, base_n, blend, depth_out, filter;
+  Image pred, base_n, blend, null_blend, depth_out, filter;
+  Image region, delta_depth;  // displacement fusion: φ and Δz
   Mesh patch;
   bool did_geometry = false;
   bool fused = false;
@@ -303,6 +344,11 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   if (checkpoint.last_fusion_order >= 0) {
     const auto& fused = checkpoint.views.at(static_cast<std::size_t>(checkpoint.last_fusion_order));
     loop.current = read_raw_mesh(folder(fused) / kMeshRaw);
+    if (displacement_fusion(loop.config)) {
+      const std::string bytes = read_file(folder(fused) / kDisplacementState);
+      loop.displacement = deserialize_state(std::span<const std::uint8_t>(
+          reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
+    }
     loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
     const PlannerOptions po = loop.planner->options();
     loop.planner.emplace(loop.current, loop.renderer, po);
@@ -386,7 +432,9 @@ void refine_texture(Loop& loop, ViewWork& w, int order) {
   w.refined = cut_out(w.refined_rgb, w.g.color);
 }
 
-// Detail normals → L0 base → blend → regularized BiNI → filter → patch.
+// Detail normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
+// patch, and for the displacement fusion the null blend (the same pipeline on the render's own
+// normals), whose difference with the target is what the view asks to change.
 void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const RefineConfig& config = loop.config;
   const GBuffer& g = w.g;
@@ -402,6 +450,12 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
               : config.geometry.blend == "whiteout" ? NormalBlendMethod::kWhiteout
                                                     : NormalBlendMethod::kUdn;
   w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
+  if (displacement_fusion(config)) {
+    w.null_blend = blend_normals(w.base_n, g.normal, &g.foreground, nb);
+    rec.seconds["normals"] = seconds_since(t0);
+    w.did_geometry = true;
+    return;
+  }
   rec.seconds["normals"] = seconds_since(t0);
 
   t0 = Clock::now();
@@ -439,6 +493,45 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   w.did_geometry = true;
 }
 
+// The current mesh changed (a fusion or a displacement): it becomes M̃_i, rendered anew.
+void mesh_changed(Loop& loop, ViewWork& w, int order) {
+  loop.checkpoint.geometry_changed = true;
+  loop.superseded_fusion = loop.checkpoint.last_fusion_order;
+  loop.checkpoint.last_fusion_order = order;
+  loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
+  w.fused = true;
+}
+
+// Fusion by residual displacement (geometry/displacement.hpp): only what the view asks changes;
+// a view whose target normals are the null blend's leaves the mesh bit-identical.
+void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
+  const auto t0 = Clock::now();
+  DisplacementView dv;
+  dv.render = w.g;
+  dv.target_normals = w.blend;
+  dv.null_normals = w.null_blend;
+  dv.refine_mask = w.assessment.mask;
+  dv.far_render = loop.renderer->render(opposite_camera(w.camera));
+  DisplacementResult r =
+      displace_view(loop.current, dv, loop.displacement, displacement_options(loop.config));
+  w.region = std::move(r.region);
+  w.delta_depth = std::move(r.delta_depth);
+  rec.vertices_moved = r.stats.vertices_moved;
+  rec.faces_cap_hit = r.stats.cap_hit;
+  if (r.stats.cap_hit && !loop.warned_face_cap) {
+    spdlog::warn(
+        "refine: view {} reached the mesh's face cap (fusion.max_faces = {}); later views "
+        "subdivide no further — raise it with --set fusion.max_faces=N for finer detail",
+        order + 1, loop.config.fusion.max_faces);
+    loop.warned_face_cap = true;
+  }
+  if (r.stats.vertices_moved > 0 || r.stats.faces_out != r.stats.faces_in) {
+    loop.current = std::move(r.mesh);
+    mesh_changed(loop, w, order);
+  }
+  rec.seconds["fusion"] = seconds_since(t0);
+}
+
 // Fusion by Poisson of the current mesh with every patch so far → M̃_i.
 void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   const RefineConfig& config = loop.config;
@@ -460,11 +553,7 @@ void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   // 2-core machines also faster (FusionOptions::threads).
   fo.threads = 1;
   loop.current = fuse_patches(loop.current, loop.patch_cameras, loop.patches, fo);
-  loop.checkpoint.geometry_changed = true;
-  loop.superseded_fusion = loop.checkpoint.last_fusion_order;
-  loop.checkpoint.last_fusion_order = order;
-  loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
-  w.fused = true;
+  mesh_changed(loop, w, order);
   rec.seconds["fusion"] = seconds_since(t0);
 }
 
@@ -489,8 +578,12 @@ void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewReco
         write_image(dir / "normals_pred.png", normals_to_color(w.pred, w.g.foreground));
         write_image(dir / "normals_base.png", normals_to_color(w.base_n, w.g.foreground));
         write_image(dir / "normals_blend.png", normals_to_color(w.blend, w.g.foreground));
-        write_image(dir / "depth.exr", w.depth_out, BitDepth::kFloat);
-        write_image(dir / "filter_mask.png", w.filter);
+        if (!w.depth_out.empty()) write_image(dir / "depth.exr", w.depth_out, BitDepth::kFloat);
+        if (!w.filter.empty()) write_image(dir / "filter_mask.png", w.filter);
+        if (!w.region.empty()) {
+          write_image(dir / "change_region.png", w.region);
+          write_image(dir / "delta_depth.exr", w.delta_depth, BitDepth::kFloat);
+        }
         if (!w.patch.faces.empty()) {
           write_ply(dir / "patch.ply", w.patch);
           write_raw_mesh(dir / kPatchRaw, w.patch);
@@ -498,6 +591,12 @@ void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewReco
         if (w.fused) {
           write_ply(dir / "mesh.ply", loop.current);
           write_raw_mesh(dir / kMeshRaw, loop.current);
+          if (displacement_fusion(loop.config)) {
+            const std::vector<std::uint8_t> state = serialize_state(loop.displacement);
+            write_file_atomically(
+                dir / kDisplacementState,
+                std::span<const char>(reinterpret_cast<const char*>(state.data()), state.size()));
+          }
         }
       }
     });
@@ -523,7 +622,14 @@ bool run_view(Loop& loop) {
   w.camera = loop.planner->camera_for(pv->angles, loop.resolution, loop.resolution);
   RenderOptions ro;
   ro.supersample = true;
-  if (!loop.current.has_uvs() && !loop.current.has_colors()) ro.surface_color = &loop.projection;
+  if (!loop.current.has_uvs() && !loop.current.has_colors()) {
+    ro.surface_color = &loop.projection;
+  } else if (loop.current.has_uvs() && loop.checkpoint.refined_count > 0) {
+    // M_i's colour is the projection of the refined views (DESIGN.md section 7), over the mesh's
+    // own texture where no refined view has seen it.
+    ro.surface_color = &loop.refined_projection;
+    ro.surface_color_over_texture = true;
+  }
   w.g = loop.renderer->render(w.camera, ro);
   rec.seconds["render"] = seconds_since(t0);
 
@@ -550,7 +656,11 @@ bool run_view(Loop& loop) {
 
     if (loop.geometry && rec.type != RefineType::kNegligible) {
       refine_geometry(loop, w, rec);
-      if (!w.patch.faces.empty()) fuse(loop, w, rec, order);
+      if (displacement_fusion(loop.config)) {
+        displace(loop, w, rec, order);
+      } else if (!w.patch.faces.empty()) {
+        fuse(loop, w, rec, order);
+      }
     }
   } catch (const BackendError& e) {
     // The models failed (a worker down, timing out or breaking the contract): nothing of this
@@ -609,6 +719,25 @@ Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit
     out.positions = input.positions;
     return out;
   }
+  if (config.output.keep_uvs && loop.current.has_uvs()) {
+    // The displaced mesh still carries the input's UV layout (subdivided) and materials: decimate
+    // it keeping its seams, re-bake its own textures at their sizes, no new atlas.
+    const auto t0 = Clock::now();
+    Mesh m = loop.current;
+    if (static_cast<std::int64_t>(m.faces.size()) > config.output.faces) {
+      SimplifyOptions so;
+      so.face_fraction =
+          static_cast<double>(config.output.faces) / static_cast<double>(m.faces.size());
+      m = simplify_mesh(m, so);
+    }
+    if (!m.has_normals()) compute_vertex_normals(m);  // as make_export_mesh does
+    stats->seconds_decimate = seconds_since(t0);
+    stats->faces = static_cast<std::int64_t>(m.faces.size());
+    Mesh out = bake_into_input_uvs(m, loop.projection, eo.bake, &stats->bake);
+    apply_similarity(out, to_original);
+    stats->seconds_total = seconds_since(t0);
+    return out;
+  }
   return make_export_mesh(loop.current, loop.projection, to_original, eo, stats);
 }
 
@@ -637,6 +766,7 @@ RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs
                          const RefineCallbacks& callbacks, const RefineOptions& options) {
   const auto t_run = Clock::now();
   validate_config(config);
+  const ThreadCount threads(config.run.threads);
   if (input.faces.empty()) throw InputError("refine: the input mesh has no faces");
   const std::string input_hash = mesh_fingerprint(input);
   const std::optional<RunCheckpoint> resume_from =

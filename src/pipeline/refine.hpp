@@ -40,8 +40,10 @@ struct RefineViewRecord {
       seconds;  // render, plan, sampler, normals, bini, fusion, projection
   int bini_outer_iterations = 0;
   bool bini_converged = false;
-  std::int64_t patch_vertices = 0;
-  std::int64_t mesh_faces = 0;  // after this view
+  std::int64_t patch_vertices = 0;  // Poisson fusion: the view's patch
+  std::int64_t vertices_moved = 0;  // displacement fusion: welded vertices the view moved
+  bool faces_cap_hit = false;       // displacement fusion: fusion.max_faces stopped subdivision
+  std::int64_t mesh_faces = 0;      // after this view
 };
 
 struct RefineCallbacks {

@@ -198,10 +198,11 @@ std::string mesh_fingerprint(const Mesh& mesh) {
 namespace {
 
 // How to reach the model server is not part of what a run computes: a run may resume against a
-// server that has moved, with other timeouts or another token.
+// server that has moved, with other timeouts or another token. Nor is the thread count, which
+// gives the same bytes whatever its value.
 bool is_connection_key(const std::string& key) {
   return key == "run.endpoint" || key == "remote.connect_timeout" || key == "remote.timeout" ||
-         key == "remote.retries" || key == "remote.token_env";
+         key == "remote.retries" || key == "remote.token_env" || key == "run.threads";
 }
 
 }  // namespace
@@ -369,6 +370,8 @@ nlohmann::json record_to_json(const RefineViewRecord& r) {
   j["bini_outer_iterations"] = r.bini_outer_iterations;
   j["bini_converged"] = r.bini_converged;
   j["patch_vertices"] = r.patch_vertices;
+  j["vertices_moved"] = r.vertices_moved;
+  j["faces_cap_hit"] = r.faces_cap_hit;
   j["mesh_faces"] = r.mesh_faces;
   return j;
 }
@@ -395,6 +398,8 @@ RefineViewRecord record_from_json(const nlohmann::json& j) {
   r.bini_outer_iterations = j.at("bini_outer_iterations").get<int>();
   r.bini_converged = j.at("bini_converged").get<bool>();
   r.patch_vertices = j.at("patch_vertices").get<std::int64_t>();
+  r.vertices_moved = j.value("vertices_moved", std::int64_t{0});
+  r.faces_cap_hit = j.value("faces_cap_hit", false);
   r.mesh_faces = j.at("mesh_faces").get<std::int64_t>();
   return r;
 }

@@ -132,7 +132,7 @@ struct MeshRenderer::Impl {
   std::vector<FaceRecord> records;      // F
   std::vector<float> corner_colors;     // F×9 or empty
   std::vector<MaterialInfo> materials;  // at least one
-  bool has_uvs = false;                 // RenderOptions::surface_color applies only without UVs
+  bool has_uvs = false;  // RenderOptions::surface_color: only without UVs, or over the texture
 
   std::mutex error_mutex;  // Embree reports errors through a callback, possibly from its threads
   std::string error;
@@ -186,7 +186,7 @@ struct MeshRenderer::Impl {
   }
 
   void render_tile(const RayFrame& frame, int x0, int y0, bool supersample,
-                   const SurfaceColorSource* source, GBuffer& g) const;
+                   const SurfaceColorSource* source, bool over_texture, GBuffer& g) const;
   void throw_if_error(const char* what);
   static void on_error(void* user, RTCError code, const char* message);
 };
@@ -360,10 +360,13 @@ namespace {
 // The hits of one tile whose colour comes from a SurfaceColorSource: gathered while the tile is
 // cast, coloured by one colors() call (a virtual call per pixel would cost more than the lookup of
 // a textured mesh), then written out. `pixel` is the tile-local index (y − y0)·kTile + (x − x0).
+// With a fallback (RenderOptions::surface_color_over_texture on a mesh with UVs), each hit also
+// carries the mesh's own colour, which it keeps where the source has none (alpha 0).
 struct SurfaceBatch {
   std::vector<Eigen::Vector3f> points;
   std::vector<Eigen::Vector3f> normals;
   std::vector<Eigen::Vector4f> colors;
+  std::vector<Eigen::Vector4f> fallback;
   std::vector<int> pixel;
 
   explicit SurfaceBatch(std::size_t capacity) {
@@ -376,16 +379,24 @@ struct SurfaceBatch {
     points.push_back(p);
     normals.push_back(n);
   }
+  void add(int tile_pixel, const Eigen::Vector3f& p, const Eigen::Vector3f& n, const float own[4]) {
+    add(tile_pixel, p, n);
+    fallback.emplace_back(own[0], own[1], own[2], own[3]);
+  }
   void shade(const SurfaceColorSource& source) {
     colors.resize(points.size());
     source.colors(points, normals, colors);
+    for (std::size_t i = 0; i < fallback.size(); ++i) {
+      if (!(colors[i][3] > 0.0f)) colors[i] = fallback[i];
+    }
   }
 };
 
 }  // namespace
 
 void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool supersample,
-                                     const SurfaceColorSource* source, GBuffer& g) const {
+                                     const SurfaceColorSource* source, bool over_texture,
+                                     GBuffer& g) const {
   const int w = g.camera.width;
   const int h = g.camera.height;
   const int x1 = std::min(w, x0 + kTile);
@@ -461,7 +472,13 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
         cosine[p] = std::clamp(nv.z(), 0.0f, 1.0f);
         if (supersample) continue;
         if (batch) {
-          batch->add((y - y0) * kTile + (x - x0), hit, n);
+          if (over_texture) {
+            float own[4];
+            shade_color(f, w0, w1, w2, own);
+            batch->add((y - y0) * kTile + (x - x0), hit, n, own);
+          } else {
+            batch->add((y - y0) * kTile + (x - x0), hit, n);
+          }
         } else {
           shade_color(f, w0, w1, w2, &col[4 * p]);
         }
@@ -499,8 +516,15 @@ void MeshRenderer::Impl::render_tile(const RayFrame& frame, int x0, int y0, bool
                                          packet.rh.hit.Ng_z[l]);
             const int x = bx + pl % kPacket;
             const int y = by + pl / kPacket;
-            batch->add((y - y0) * kTile + (x - x0), hit,
-                       seen_normal(packet.rh.hit.primID[l], 1.0f - v1 - v2, v1, v2, face_n, dir));
+            const Eigen::Vector3f n =
+                seen_normal(packet.rh.hit.primID[l], 1.0f - v1 - v2, v1, v2, face_n, dir);
+            if (over_texture) {
+              float own[4];
+              shade_color(packet.rh.hit.primID[l], 1.0f - v1 - v2, v1, v2, own);
+              batch->add((y - y0) * kTile + (x - x0), hit, n, own);
+            } else {
+              batch->add((y - y0) * kTile + (x - x0), hit, n);
+            }
             continue;
           }
           float c[4];
@@ -614,7 +638,9 @@ void MeshRenderer::render(const Camera& camera, GBuffer& out, const RenderOption
   out.camera = camera;
 
   const RayFrame frame(camera);
-  const SurfaceColorSource* source = impl_->has_uvs ? nullptr : options.surface_color;
+  const SurfaceColorSource* source =
+      impl_->has_uvs && !options.surface_color_over_texture ? nullptr : options.surface_color;
+  const bool over_texture = impl_->has_uvs && source != nullptr;
   const int tiles_x = (w + kTile - 1) / kTile;
   const int tiles = tiles_x * ((h + kTile - 1) / kTile);
   // A surface-colour source may throw (or std::bad_alloc in the batch); an exception may not
@@ -624,7 +650,7 @@ void MeshRenderer::render(const Camera& camera, GBuffer& out, const RenderOption
   for (int tile = 0; tile < tiles; ++tile) {
     try {
       impl_->render_tile(frame, (tile % tiles_x) * kTile, (tile / tiles_x) * kTile,
-                         options.supersample, source, out);
+                         options.supersample, source, over_texture, out);
     } catch (...) {
 #pragma omp critical(e3d_render_tile_error)
       if (!error) error = std::current_exception();

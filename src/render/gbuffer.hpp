@@ -47,6 +47,11 @@ struct RenderOptions {
   // must be thread-safe; an exception it throws propagates out of render(). Not owned; must outlive
   // the render() call.
   const SurfaceColorSource* surface_color = nullptr;
+  // Also for a mesh with UVs: each hit takes the source's colour where the source has one
+  // (alpha > 0) and the mesh's own colour (texture × factor) where it has none — a textured mesh
+  // shown with the refined views projected over it (the refinement loop's displaced meshes keep
+  // the input's UVs).
+  bool surface_color_over_texture = false;
 };
 
 // All layers are camera.height × camera.width, row 0 at the top. On background pixels:

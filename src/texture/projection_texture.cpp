@@ -215,7 +215,7 @@ void ProjectionTexture::set_depth(int index, Image depth) {
 // data is float and pixel coordinates need ~1e−4 px), double for the weight sums, where
 // unrefined views add products of 1e−8 with small smoothstep values.
 Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
-                                         const Eigen::Vector3f& normal) const {
+                                         const Eigen::Vector3f& normal, bool refined_only) const {
   const Eigen::Vector4f none = Eigen::Vector4f::Zero();
   if (!point.allFinite() || !normal.allFinite()) return none;
   const float len = normal.norm();
@@ -231,6 +231,7 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
     const Frame& fr = frames_[j];
     const float cos_theta = n.x() * fr.toward[0] + n.y() * fr.toward[1] + n.z() * fr.toward[2];
     const ProjectionView& view = views_[j];
+    if (refined_only && !view.refined) continue;
     const double w = view_weight(cos_theta, view.refined, options_);
     if (!(w > 0.0)) continue;
 
@@ -297,12 +298,18 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
 
 Eigen::Vector4f ProjectionTexture::color_at(const Eigen::Vector3f& point,
                                             const Eigen::Vector3f& normal) const {
-  return shade(point, normal);
+  return shade(point, normal, false);
 }
 
 void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
                                std::span<const Eigen::Vector3f> normals,
                                std::span<Eigen::Vector4f> out) const {
+  colors(points, normals, out, false);
+}
+
+void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
+                               std::span<const Eigen::Vector3f> normals,
+                               std::span<Eigen::Vector4f> out, bool refined_only) const {
   if (normals.size() != points.size() || out.size() != points.size()) {
     throw InputError("projection texture: colors() got " + std::to_string(points.size()) +
                      " points, " + std::to_string(normals.size()) + " normals and " +
@@ -315,7 +322,7 @@ void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
 #pragma omp parallel for schedule(static) if (parallel) num_threads(threads)
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const auto k = static_cast<std::size_t>(i);
-    out[k] = shade(points[k], normals[k]);
+    out[k] = shade(points[k], normals[k], refined_only);
   }
 }
 

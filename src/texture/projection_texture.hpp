@@ -105,6 +105,10 @@ class ProjectionTexture final : public SurfaceColorSource {
   // Throws InputError when the spans differ in length.
   void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
               std::span<Eigen::Vector4f> out) const override;
+  // The same, from the refined views alone when `refined_only`: transparent where none of them
+  // contributes (RefinedProjection below).
+  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
+              std::span<Eigen::Vector4f> out, bool refined_only) const;
 
  private:
   // Per-view projection in closed form (px, py, depth as affine functions of the world point),
@@ -117,8 +121,8 @@ class ProjectionTexture final : public SurfaceColorSource {
     float tolerance;  // depth_tolerance_pixels × pixel_size, world units
     float pixel;      // pixel_size, world units
   };
-  [[nodiscard]] Eigen::Vector4f shade(const Eigen::Vector3f& point,
-                                      const Eigen::Vector3f& normal) const;
+  [[nodiscard]] Eigen::Vector4f shade(const Eigen::Vector3f& point, const Eigen::Vector3f& normal,
+                                      bool refined_only) const;
   [[nodiscard]] static Frame make_frame(const Camera& camera, double tolerance_pixels);
   static void catmull_rom(const ProjectionView& view, const Frame& fr, float ax, float ay, int x0,
                           int y0, float z, float gx, float gy, float rgb[3]);
@@ -126,6 +130,22 @@ class ProjectionTexture final : public SurfaceColorSource {
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;
   std::vector<Frame> frames_;  // one per view
+};
+
+// The colours of a ProjectionTexture's refined views only: transparent where no refined view
+// contributes. Shown over a textured mesh (RenderOptions::surface_color_over_texture), the
+// surfaces no refined view has seen keep the mesh's own texture exactly, instead of the coarse
+// renders' resampled copy of it. Holds a reference: `projection` must outlive it.
+class RefinedProjection final : public SurfaceColorSource {
+ public:
+  explicit RefinedProjection(const ProjectionTexture& projection) : projection_(projection) {}
+  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
+              std::span<Eigen::Vector4f> out) const override {
+    projection_.colors(points, normals, out, true);
+  }
+
+ private:
+  const ProjectionTexture& projection_;
 };
 
 // smoothstep(e0, e1, x) = t²(3 − 2t), t = clamp((x − e0)/(e1 − e0), 0, 1) — the view weight's ramp.

@@ -20,3 +20,7 @@ e3d_add_test(test_benchmark
 e3d_add_test(test_fidelity
   SOURCES fidelity_test.cpp
   LIBS elevate3d_pipeline elevate3d_eval elevate3d_io opencv_core opencv_imgproc)
+# The loop with the displacement fusion: UV charts survive, the thread count changes no byte.
+e3d_add_test(test_displacement_loop
+  SOURCES displacement_loop_test.cpp
+  LIBS elevate3d_pipeline elevate3d_eval elevate3d_io)

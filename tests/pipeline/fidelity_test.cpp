@@ -156,5 +156,35 @@ TEST(Fidelity, ReferenceTextureMovesTowardTheSourceAndNeedsItAligned) {
   fs::remove_all(dir);
 }
 
+// Identity with geometry on (issue 16): every view's target normals are the null blend's, so the
+// displacement fusion moves nothing and subdivides nothing — the refined mesh is the input's, bit
+// for bit, and the export keeps its buffers.
+TEST(Fidelity, IdentityWithGeometryLeavesTheMeshBitIdentical) {
+  const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "identity_geometry", false);
+  const Mesh input = textured_sphere(sphere_texture(256, 128, 0.05));
+  RefineConfig c = identity_texture_config();
+  c.run.texture_only = false;
+  const RefineResult r = refine_mesh(input, c, dir);
+  int geometry_views = 0;
+  for (const RefineViewRecord& v : r.views) {
+    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+    if (v.type == RefineType::kSignificant || v.type == RefineType::kMinor) {
+      ++geometry_views;
+      EXPECT_EQ(v.mesh_faces, static_cast<std::int64_t>(input.faces.size())) << "view " << v.order;
+    }
+  }
+  EXPECT_GE(geometry_views, 4);
+  ASSERT_EQ(r.mesh.positions.size(), input.positions.size());
+  EXPECT_TRUE(r.mesh.positions == input.positions);
+  EXPECT_TRUE(r.mesh.faces == input.faces);
+  EXPECT_TRUE(r.mesh.uvs == input.uvs);
+  const EvalReport report = evaluate_models(input, {{"identity", r.mesh, 0.0}}, eval_options());
+  std::printf("identity with geometry: PSNR %.2f dB, Chamfer-L2 %.3g against the input\n",
+              report.models.front().psnr, report.models.front().chamfer_l2);
+  EXPECT_GE(report.models.front().psnr, 40.0);
+  EXPECT_EQ(report.models.front().chamfer_l2, 0.0);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace e3d

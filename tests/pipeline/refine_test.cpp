@@ -63,7 +63,11 @@ TEST(Refine, EndToEndOnSpotWritesEveryStage) {
   const Mesh degraded = degraded_copy(original);
 
   const fs::path dir = temp_dir("spot");
-  const RefineResult r = refine_mesh(degraded, small_config(), dir);
+  // The paper's fusion (screened Poisson of the patches), selectable beside the default
+  // displacement (tests/pipeline/displacement_loop_test.cpp checks that one's files).
+  RefineConfig config = small_config();
+  config.fusion.method = "poisson";
+  const RefineResult r = refine_mesh(degraded, config, dir);
 
   // Run directory.
   EXPECT_TRUE(fs::exists(dir / "config.yaml"));

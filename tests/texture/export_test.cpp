@@ -25,6 +25,7 @@
 #include "render/gbuffer.hpp"
 #include "texture/projection_texture.hpp"
 
+#include "../gltf_validator.hpp"
 #include "affine_source.hpp"
 
 namespace e3d {
@@ -114,63 +115,8 @@ TEST(MakeExportMesh, DecimatesBakesAndReturnsToTheOriginalFrame) {
   EXPECT_EQ(read_mesh(dir / "spot_export.obj").faces.size(), out.faces.size());
 }
 
-// The Khronos glTF validator, when installed: a global `gltf_validator` CLI (`-o` prints its JSON
-// report), the npm package's CLI through npx, or the npm package `gltf-validator` (a library, no
-// CLI) run by node from the global node_modules. Returns the command that prints the JSON report
-// of the file appended to it, or "" when there is none.
-std::string validator_command(const fs::path& dir) {
-  if (std::system("gltf_validator --version > /dev/null 2>&1") == 0) return "gltf_validator -o";
-  const std::string node_path = "NODE_PATH=\"$(npm root -g 2>/dev/null)\" ";
-  if (std::system((node_path + "node -e \"require('gltf-validator')\" > /dev/null 2>&1").c_str()) ==
-      0) {
-    const fs::path script = dir / "validate.js";
-    if (FILE* f = std::fopen(script.c_str(), "w")) {
-      std::fputs(
-          "const v = require('gltf-validator');\n"
-          "const bytes = new Uint8Array(require('fs').readFileSync(process.argv[2]));\n"
-          "v.validateBytes(bytes).then((r) => console.log(JSON.stringify(r, null, 1)))\n"
-          "  .catch((e) => { console.error(e); process.exit(2); });\n",
-          f);
-      std::fclose(f);
-      return node_path + "node " + script.string();
-    }
-  }
-  // Last: npx is slow to fail.
-  if (std::system("npx --no-install gltf-validator --version > /dev/null 2>&1") == 0) {
-    return "npx --no-install gltf-validator -o";
-  }
-  return "";
-}
-
-std::string read_text(const fs::path& path) {
-  std::string text;
-  if (FILE* f = std::fopen(path.c_str(), "r")) {
-    char buf[4096];
-    std::size_t n;
-    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
-    std::fclose(f);
-  }
-  return text;
-}
-
-// The count `"key": N` of a validator report, or -1 when absent. (Not std::regex: GCC 12 warns
-// falsely inside it in the sanitizer build.)
-int report_count(const std::string& report, const std::string& key) {
-  std::size_t i = report.find("\"" + key + "\"");
-  if (i == std::string::npos) return -1;
-  i += key.size() + 2;
-  while (i < report.size() && (report[i] == ' ' || report[i] == ':' || report[i] == '\n')) ++i;
-  if (i >= report.size() || report[i] < '0' || report[i] > '9') return -1;
-  return std::atoi(report.c_str() + i);
-}
-
 TEST(MakeExportMesh, GlbPassesTheKhronosValidator) {
   const fs::path dir = temp_dir("validator");
-  const std::string validator = validator_command(dir);
-  if (validator.empty()) {
-    GTEST_SKIP() << "no glTF validator (gltf_validator, npx gltf-validator, or node with the npm "
-                    "package gltf-validator installed globally)";
-  }
   const NormalizedSpot spot = normalized_spot();
   PositionColor source;
   ExportOptions options;
@@ -180,12 +126,10 @@ TEST(MakeExportMesh, GlbPassesTheKhronosValidator) {
   const Mesh out = make_export_mesh(spot.mesh, source, spot.to_original, options);
   const fs::path glb = dir / "spot.glb";
   write_mesh(glb, out);
-  const fs::path report_path = dir / "report.json";
-  const std::string cmd = validator + " " + glb.string() + " > " + report_path.string();
-  EXPECT_EQ(std::system(cmd.c_str()), 0);
-  const std::string report = read_text(report_path);
-  EXPECT_EQ(report_count(report, "numErrors"), 0) << report;
-  EXPECT_EQ(report_count(report, "numWarnings"), 0) << report;
+  const ::testing_fixture::GltfValidation v = ::testing_fixture::validate_gltf(glb);
+  ASSERT_TRUE(v.ran) << v.output;
+  EXPECT_EQ(v.errors, 0) << v.output;
+  EXPECT_EQ(v.warnings, 0) << v.output;
 }
 
 TEST(MakeExportMesh, BadInputIsRefused) {

@@ -9,6 +9,7 @@ add_executable(elevate3d
   eval.cpp
   benchmark.cpp
   serve.cpp
+  progress.cpp
 )
 target_include_directories(elevate3d PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(elevate3d PRIVATE

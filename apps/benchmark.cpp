@@ -9,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "apps/commands.hpp"
+#include "apps/progress.hpp"
 #include "core/error.hpp"
 #include "pipeline/benchmark.hpp"
 #include "pipeline/config.hpp"
@@ -50,9 +51,32 @@ void run_benchmark_command(const BenchmarkArgs& args) {
   options.refine_missing = !args.no_refine;
   if (!args.variants.empty()) options.variants = parse_variants(args.variants);
 
+  // On a terminal: a bar (asset k of N, variant, stage, ETA) under the step lines; elsewhere
+  // the step lines alone, one per step, as the log has them.
+  ProgressBar bar(stderr_is_terminal());
   BenchmarkCallbacks cb;
-  cb.log = [](const std::string& line) { spdlog::info("{}", line); };
-  const BenchmarkResult result = run_benchmark(args.assets, args.output, options, cb);
+  cb.log = [&](const std::string& line) {
+    if (bar.tty()) {
+      bar.line(line);
+    } else {
+      spdlog::info("{}", line);
+    }
+  };
+  cb.progress = [&](const BenchmarkProgress& p) {
+    std::string text = fmt::format("asset {}/{} {}", p.asset + 1, p.assets, p.asset_name);
+    if (p.stage.rfind("refine", 0) == 0) {
+      text += fmt::format(" · variant {}/{} {}", p.variant + 1, p.variants, p.variant_name);
+    }
+    bar.update(p.fraction, text + " · " + p.stage);
+  };
+  BenchmarkResult result;
+  try {
+    result = run_benchmark(args.assets, args.output, options, cb);
+  } catch (...) {
+    bar.done();
+    throw;
+  }
+  bar.done();
   std::fputs(benchmark_markdown(result).c_str(), stdout);
   std::fflush(stdout);
   if (!result.failures.empty()) {

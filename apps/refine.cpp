@@ -1,7 +1,5 @@
 // `elevate3d refine`: the Elevate3D loop on one model (pipeline/refine.hpp) with the run
 // configuration of pipeline/config.hpp.
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -16,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
+#include "apps/progress.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
@@ -63,26 +62,6 @@ std::string default_run_dir(const std::string& output) {
   return (p.parent_path() / (p.stem().string() + "_run")).string();
 }
 
-using Clock = std::chrono::steady_clock;
-
-double seconds_between(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double>(b - a).count();
-}
-
-std::string format_duration(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  const auto t = static_cast<long>(std::lround(s));
-  if (t >= 3600) return fmt::format("{}h{:02}m", t / 3600, (t / 60) % 60);
-  if (t >= 60) return fmt::format("{}m{:02}s", t / 60, t % 60);
-  return fmt::format("{}s", t);
-}
-
-std::string bar(double fraction, int width = 20) {
-  const int filled = static_cast<int>(std::lround(std::clamp(fraction, 0.0, 1.0) * width));
-  return "[" + std::string(static_cast<std::size_t>(filled), '#') +
-         std::string(static_cast<std::size_t>(width - filled), '-') + "]";
-}
-
 // Progress on stderr. On a terminal: two bars redrawn in place with \r (views: the main schedule's
 // position and an ETA for its remaining views from the mean seconds per refined view, then
 // "greedy", whose count is not known ahead; steps: the sampler's steps inside the view with an ETA
@@ -91,14 +70,14 @@ std::string bar(double fraction, int width = 20) {
 class Progress {
  public:
   Progress(bool tty, int max_views)
-      : tty_(tty),
+      : status_(tty),
         max_views_(max_views),
         main_total_(static_cast<int>(main_schedule().size())),
         t0_(Clock::now()) {}
 
   void resumed(const std::vector<RefineViewRecord>& done) {
     for (const RefineViewRecord& r : done) count(r);
-    std::fprintf(stderr, "resuming after view %zu (%d refined)\n", done.size(), refined_);
+    status_.line(fmt::format("resuming after view {} ({} refined)", done.size(), refined_));
   }
 
   void view_started(int order, const PlannedView& v) {
@@ -107,11 +86,11 @@ class Progress {
     main_index_ = v.index;
     step_ = steps_ = 0;
     view_t0_ = Clock::now();
-    if (!tty_) {
-      std::fprintf(
-          stderr, "view %d (%s, yaw %.0f, pitch %.0f)\n", order + 1,
-          main_ ? fmt::format("main {}/{}", main_index_ + 1, main_total_).c_str() : "greedy",
-          v.angles.yaw_deg, v.angles.pitch_deg);
+    if (!status_.tty()) {
+      status_.line(fmt::format(
+          "view {} ({}, yaw {:.0f}, pitch {:.0f})", order + 1,
+          main_ ? fmt::format("main {}/{}", main_index_ + 1, main_total_) : std::string("greedy"),
+          v.angles.yaw_deg, v.angles.pitch_deg));
       return;
     }
     draw();
@@ -125,25 +104,20 @@ class Progress {
     }
     step_ = step;
     steps_ = steps;
-    if (tty_) draw();
+    if (status_.tty()) draw();
   }
 
   void view_finished(const RefineViewRecord& r) {
     count(r);
     std::string stages;
     for (const auto& [name, s] : r.seconds) stages += " " + name + " " + fmt::format("{:.1f}", s);
-    clear();
-    std::fprintf(stderr, "view %d %-11s score %.3f |%s s | %.0f s elapsed\n", r.order + 1,
-                 to_string(r.type), r.score, stages.c_str(), seconds_between(t0_, Clock::now()));
-    drawn_ = false;
-    std::fflush(stderr);
+    status_.line(fmt::format("view {} {:<11} score {:.3f} |{} s | {:.0f} s elapsed", r.order + 1,
+                             to_string(r.type), r.score, stages,
+                             seconds_between(t0_, Clock::now())));
   }
 
   // Before the export: no bars left behind.
-  void done() {
-    clear();
-    std::fflush(stderr);
-  }
+  void done() { status_.clear(); }
 
  private:
   void count(const RefineViewRecord& r) {
@@ -161,12 +135,6 @@ class Progress {
     return left;
   }
 
-  void clear() {
-    if (!tty_ || !drawn_) return;
-    std::fputs("\r\033[K\033[1A\r\033[K", stderr);
-    drawn_ = false;
-  }
-
   void draw() {
     const auto now = Clock::now();
     std::string views;
@@ -175,9 +143,9 @@ class Progress {
       const bool capped = max_views_ > 0 && max_views_ < main_total_;
       const double fraction =
           capped ? double(refined_) / max_views_ : double(main_index_) / main_total_;
-      views =
-          fmt::format("views {} view {} (main {}/{}{})", bar(fraction), order_ + 1, main_index_ + 1,
-                      main_total_, capped ? fmt::format(", max {}", max_views_) : std::string());
+      views = fmt::format("views {} view {} (main {}/{}{})", progress_bar(fraction), order_ + 1,
+                          main_index_ + 1, main_total_,
+                          capped ? fmt::format(", max {}", max_views_) : std::string());
       if (refined_ > 0) {
         const double mean = refined_seconds_ / refined_;
         const double eta =
@@ -185,9 +153,9 @@ class Progress {
         views += "  ETA " + format_duration(eta);
       }
     } else {
-      views = fmt::format("views {} view {} (greedy)", bar(1.0), order_ + 1);
+      views = fmt::format("views {} view {} (greedy)", progress_bar(1.0), order_ + 1);
     }
-    std::string steps = "steps " + bar(steps_ > 0 ? double(step_) / steps_ : 0.0);
+    std::string steps = "steps " + progress_bar(steps_ > 0 ? double(step_) / steps_ : 0.0);
     if (steps_ > 0) {
       steps += fmt::format(" sampler {}/{}", step_, steps_);
       if (step_ < steps_ && step_ > first_step_) {
@@ -199,13 +167,10 @@ class Progress {
     } else {
       steps += " planning and rendering";
     }
-    clear();
-    std::fprintf(stderr, "%s\n%s", views.c_str(), steps.c_str());
-    drawn_ = true;
-    std::fflush(stderr);
+    status_.show({views, steps});
   }
 
-  bool tty_;
+  StatusLines status_;
   int max_views_;
   int main_total_;
   Clock::time_point t0_, view_t0_, step_t0_;
@@ -215,7 +180,6 @@ class Progress {
   int step_ = 0, steps_ = 0, first_step_ = 0;
   int refined_ = 0;
   double refined_seconds_ = 0.0;
-  bool drawn_ = false;
 };
 
 // The folder `path` will be written in must exist and take a file: checked before the long run.
@@ -281,7 +245,7 @@ void run_refine(const RefineArgs& args) {
   for (const auto& w : report.warnings) spdlog::warn("{}", w);
 
   const auto t0 = Clock::now();
-  const bool tty = isatty(STDERR_FILENO) != 0;
+  const bool tty = stderr_is_terminal();
   Progress progress(tty, config.run.max_views);
   RefineCallbacks cb;
   if (!args.quiet) {

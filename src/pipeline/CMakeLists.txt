@@ -13,6 +13,6 @@ target_link_libraries(elevate3d_pipeline
   PRIVATE elevate3d_geometry elevate3d_backends elevate3d_io elevate3d_render
           nlohmann_json::nlohmann_json spdlog::spdlog opencv_core opencv_imgproc)
 # `elevate3d benchmark` (issue 7): degrade, refine with variants, evaluate, aggregate.
-target_sources(elevate3d_pipeline PRIVATE benchmark.cpp benchmark_tables.cpp)
+target_sources(elevate3d_pipeline PRIVATE benchmark.cpp benchmark_assets.cpp benchmark_tables.cpp)
 target_link_libraries(elevate3d_pipeline PUBLIC elevate3d_eval)
 target_sources(elevate3d_pipeline PRIVATE run_state.cpp)

@@ -153,8 +153,22 @@ struct BenchmarkColumn {
 // refine seconds: the paper's Table 1 / S3 layout with this project's metrics (eval/evaluate.hpp).
 [[nodiscard]] const std::vector<BenchmarkColumn>& benchmark_metric_columns();
 
+// Where a benchmark run is, for progress bars: the asset (of the assets found), the variant and
+// the stage now running.
+struct BenchmarkProgress {
+  int asset = 0, assets = 0;  // 0-based index of the asset, and how many there are
+  std::string asset_name;
+  int variant = 0, variants = 0;  // 0-based index of the variant being refined, and how many
+  std::string variant_name;
+  std::string stage;  // "degrade", "refine", "refine: view 3 done", "evaluate", "done"
+  // Fraction of the whole run done: per asset, degrading counts 1, each variant's refine 4 and the
+  // evaluation 1 (refines are what takes time); skipped steps count as done.
+  double fraction = 0.0;
+};
+
 struct BenchmarkCallbacks {
   std::function<void(const std::string& message)> log;  // one line per step (ran or skipped)
+  std::function<void(const BenchmarkProgress& progress)> progress;  // at every stage
 };
 
 // Runs the benchmark over find_benchmark_assets(assets_dir, out_dir), writing into `out_dir`

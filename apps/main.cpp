@@ -63,6 +63,8 @@ int main(int argc, char** argv) {
       e3d::cli::add_benchmark);
   add("serve", "Serve the built-in models over the Open Inference Protocol (KServe v2 REST)",
       e3d::cli::add_serve);
+  add("unwrap", "New UV atlas for a textured model (optionally decimated), its look baked onto it",
+      e3d::cli::add_unwrap);
 
   try {
     app.parse(argc, argv);

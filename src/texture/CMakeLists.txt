@@ -6,8 +6,10 @@ add_library(elevate3d_texture STATIC
   pack.cpp
   bake.cpp
   export.cpp
+  mesh_color.cpp
+  unwrap.cpp
 )
 target_link_libraries(elevate3d_texture
   PUBLIC elevate3d_core elevate3d_render
   PRIVATE elevate3d_geometry opencv_core opencv_imgproc OpenMP::OpenMP_CXX
-          spdlog::spdlog)
+          spdlog::spdlog Open3D::Open3D)

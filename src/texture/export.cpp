@@ -83,7 +83,11 @@ Mesh make_export_mesh(const Mesh& mesh, const SurfaceColorSource& source,
 
   Mesh geometry = bare_geometry(mesh);
   const auto t_decimate = std::chrono::steady_clock::now();
+  const auto step = [&](const char* name) {
+    if (options.step_started) options.step_started(name);
+  };
   if (static_cast<std::int64_t>(geometry.faces.size()) > options.export_faces) {
+    step("decimate");
     geometry = decimate(geometry, options.export_faces);
   }
   s.seconds_decimate = seconds_since(t_decimate);
@@ -96,10 +100,12 @@ Mesh make_export_mesh(const Mesh& mesh, const SurfaceColorSource& source,
                   atlas_options.resolution, options.bake.resolution);
     atlas_options.resolution = options.bake.resolution;
   }
+  step("atlas");
   const Atlas atlas = build_atlas(geometry, atlas_options);
   Mesh out = with_atlas(geometry, atlas);
   s.atlas = atlas.stats;
 
+  step("bake");
   const Image rgba = bake_texture(out, source, options.bake, &s.bake);
   // Opaque RGB: texels beyond the padding are never sampled, and an alpha channel would make the
   // GLB writer declare the material translucent (alphaMode BLEND).

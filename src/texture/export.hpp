@@ -3,7 +3,9 @@
 // GLB (base-colour texture, sRGB) and OBJ + MTL + PNG in the input's original frame.
 
 #include <filesystem>
+#include <functional>
 #include <optional>
+#include <string>
 
 #include "core/mesh.hpp"
 #include "core/transform.hpp"
@@ -17,6 +19,9 @@ struct ExportOptions {
   std::int64_t export_faces = 100'000;  // decimate to at most this many faces (authors: 100k)
   AtlasOptions atlas{};
   BakeOptions bake{};
+  // Called as each step starts: "decimate" (only when the mesh is above export_faces), "atlas",
+  // "bake"; for progress output.
+  std::function<void(const std::string& step)> step_started{};
 };
 
 struct ExportStats {

@@ -61,6 +61,7 @@ add_subdirectory(src/models)
 add_subdirectory(src/diffusion)
 add_subdirectory(src/texture)
 add_subdirectory(src/pipeline)
+add_subdirectory(src/report)
 add_subdirectory(apps)
 
 if(ELEVATE3D_BUILD_TESTS)

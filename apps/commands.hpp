@@ -21,6 +21,7 @@ Command add_refine(CLI::App& app);
 Command add_eval(CLI::App& app);
 Command add_benchmark(CLI::App& app);
 Command add_serve(CLI::App& app);
+Command add_report(CLI::App& app);
 Command add_unwrap(CLI::App& app);
 
 // Refuses an output path that names the input file (inputs are never overwritten).

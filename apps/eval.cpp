@@ -2,15 +2,18 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
+#include <span>
 #include <string>
 #include <vector>
 
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
 #include "core/error.hpp"
 #include "eval/evaluate.hpp"
 #include "io/mesh_io.hpp"
+#include "pipeline/run_state.hpp"
 
 namespace e3d::cli {
 
@@ -66,10 +69,19 @@ void run_eval(const EvalArgs& args) {
                args.options.surface_samples);
   const EvalReport report = evaluate_models(hq, models, args.options);
   write_eval_report(report, hq, models, args.output);
+  // The models' files, for `elevate3d report` (its viewers show them).
+  nlohmann::json inputs{{"hq", std::filesystem::absolute(args.hq).string()}};
+  if (!args.lq.empty()) inputs["lq"] = std::filesystem::absolute(args.lq).string();
+  if (!args.refined.empty()) inputs["refined"] = std::filesystem::absolute(args.refined).string();
+  const std::string text = inputs.dump(2) + "\n";
+  write_file_atomically(std::filesystem::path(args.output) / "inputs.json",
+                        std::span<const char>(text.data(), text.size()));
   std::fputs(format_table(report).c_str(), stdout);
   std::fflush(stdout);
-  spdlog::info("wrote metrics.json, metrics.md, contact_sheet.png and rapsd.png to {} ({:.1f} s)",
-               args.output, report.seconds);
+  spdlog::info(
+      "wrote metrics.json, metrics.md, inputs.json, contact_sheet.png and rapsd.png to {} ({:.1f} "
+      "s)",
+      args.output, report.seconds);
 }
 
 }  // namespace

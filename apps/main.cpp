@@ -63,6 +63,9 @@ int main(int argc, char** argv) {
       e3d::cli::add_benchmark);
   add("serve", "Serve the built-in models over the Open Inference Protocol (KServe v2 REST)",
       e3d::cli::add_serve);
+  add("report",
+      "Write a web page of a refine run, an eval or a benchmark: 3D viewers, views, metrics",
+      e3d::cli::add_report);
   add("unwrap", "New UV atlas for a textured model (optionally decimated), its look baked onto it",
       e3d::cli::add_unwrap);
 

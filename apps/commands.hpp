@@ -5,6 +5,8 @@
 // error).
 
 #include <functional>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -23,6 +25,13 @@ Command add_benchmark(CLI::App& app);
 Command add_serve(CLI::App& app);
 Command add_report(CLI::App& app);
 Command add_unwrap(CLI::App& app);
+
+// The first argument that is not an option when it names none of `commands` (a mistyped
+// command), else "".
+std::string unknown_command(int argc, char** argv, const std::vector<std::string>& commands);
+// "error: unknown command 'repor'; did you mean 'report'?", then the list of commands.
+std::string unknown_command_message(const std::string& unknown,
+                                    const std::vector<std::string>& commands);
 
 // Refuses an output path that names the input file (inputs are never overwritten).
 void refuse_overwriting_input(const std::string& input, const std::string& output);

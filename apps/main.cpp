@@ -1,10 +1,12 @@
 // elevate3d: command-line front end of the library. A thin client: parsing, logging set-up and the
 // mapping of exceptions to exit codes live here, everything else in src/.
 
+#include <algorithm>
 #include <cstdio>
 #include <exception>
 #include <map>
 #include <string>
+#include <vector>
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -16,6 +18,46 @@
 #include "elevate3d/version.hpp"
 
 namespace e3d::cli {
+
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = above;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string unknown_command(int argc, char** argv, const std::vector<std::string>& commands) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.empty() || arg[0] == '-') continue;  // the global options take no values
+    return std::find(commands.begin(), commands.end(), arg) == commands.end() ? arg : "";
+  }
+  return "";
+}
+
+std::string unknown_command_message(const std::string& unknown,
+                                    const std::vector<std::string>& commands) {
+  std::string closest;
+  std::size_t best = std::string::npos;
+  for (const std::string& c : commands) {
+    // A prefix ("rep") is the likeliest intent, then the fewest edits.
+    const std::size_t d = c.rfind(unknown, 0) == 0 ? 0 : edit_distance(unknown, c);
+    if (d < best) best = d, closest = c;
+  }
+  std::string s = "error: unknown command '" + unknown + "'";
+  if (!closest.empty()) s += "; did you mean '" + closest + "'?";
+  s += "\ncommands:";
+  for (const std::string& c : commands) s += " " + c;
+  return s + "\n(`elevate3d COMMAND --help` describes one)\n";
+}
 
 void refuse_overwriting_input(const std::string& input, const std::string& output) {
   if (same_file(input, output)) {
@@ -68,6 +110,15 @@ int main(int argc, char** argv) {
       e3d::cli::add_report);
   add("unwrap", "New UV atlas for a textured model (optionally decimated), its look baked onto it",
       e3d::cli::add_unwrap);
+
+  // CLI11 answers a mistyped command with "A subcommand is required": name it, suggest the
+  // closest command and list them all instead.
+  std::vector<std::string> names;
+  for (const CLI::App* sub : app.get_subcommands({})) names.push_back(sub->get_name());
+  if (const std::string unknown = e3d::cli::unknown_command(argc, argv, names); !unknown.empty()) {
+    std::fprintf(stderr, "%s", e3d::cli::unknown_command_message(unknown, names).c_str());
+    return 1;
+  }
 
   try {
     app.parse(argc, argv);

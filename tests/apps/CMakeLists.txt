@@ -26,7 +26,8 @@ add_dependencies(test_benchmark_cli elevate3d)
 e3d_add_test(test_serve_cli SOURCES serve_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_serve_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_serve_cli elevate3d)
-# `elevate3d report` on a tiny run, its eval, an unfinished run and a tiny benchmark (issue 18).
+# `elevate3d report` on a tiny run, its eval, an unfinished run and a tiny benchmark; an unknown
+# command (issue 18).
 e3d_add_test(test_report_cli SOURCES report_cli_test.cpp LIBS elevate3d_core)
 target_compile_definitions(test_report_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_report_cli elevate3d)

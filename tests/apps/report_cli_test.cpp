@@ -238,4 +238,20 @@ TEST(ReportBenchmark, IndexLinksAPagePerAssetAndVariant) {
   fs::remove_all(d);
 }
 
+TEST(UnknownCommand, NamesItSuggestsTheClosestAndListsThem) {
+  auto r = run_cli("repor DIR -o X");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("unknown command 'repor'; did you mean 'report'?"), std::string::npos)
+      << r.out;
+  for (const char* c : {"info", "refine", "eval", "benchmark", "unwrap", "report"}) {
+    EXPECT_NE(r.out.find(std::string(" ") + c), std::string::npos) << c << ": " << r.out;
+  }
+  r = run_cli("-v unwarp x");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("did you mean 'unwrap'?"), std::string::npos) << r.out;
+  r = run_cli("ref");  // a prefix
+  EXPECT_NE(r.out.find("did you mean 'refine'?"), std::string::npos) << r.out;
+  EXPECT_EQ(run_cli("--version").code, 0);
+}
+
 }  // namespace

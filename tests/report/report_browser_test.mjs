@@ -180,6 +180,11 @@ try {
   // The view strips: the run's refined views, each with its images loaded.
   const views = JSON.parse(readFileSync(join(out, 'run', 'views.json'), 'utf8'));
   const refinedViews = views.filter((v) => v.folder !== '').length;
+  // The strips' images load lazily, as they scroll into view: load them all now.
+  await page.evaluate(() => Promise.all([...document.images].map((img) => {
+    img.loading = 'eager';
+    return img.complete ? null : new Promise((done) => { img.onload = done; img.onerror = done; });
+  })));
   const strips = await page.$$eval('#strips .strip', (ss) => ss.map((s) => ({
     images: [...s.querySelectorAll('img')].map((i) => i.complete && i.naturalWidth > 0),
   })));

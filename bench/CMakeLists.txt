@@ -41,3 +41,8 @@ target_compile_definitions(bench_refine PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOUR
 add_executable(bench_remote remote.cpp)
 target_link_libraries(bench_remote PRIVATE
   elevate3d_options elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)
+
+# Textured tori of 1M and 5M faces for timing `elevate3d unwrap` against other atlas tools
+# (issue 18; the timings are of the command itself, see bench/RESULTS.md "unwrap").
+add_executable(bench_unwrap_meshes unwrap_meshes.cpp)
+target_link_libraries(bench_unwrap_meshes PRIVATE elevate3d_options elevate3d_io elevate3d_core)

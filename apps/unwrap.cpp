@@ -27,12 +27,13 @@ struct UnwrapArgs {
   bool quiet = false;
 };
 
-// The steps' shares of the run time, for the ETA before a step has run: measured on the 1M-face
-// bench mesh with a 4096² texture (bench/RESULTS.md, "unwrap"); decimation only when asked for.
+// The steps' shares of the run time, for the ETA: on the 1M-face bench torus with a 4096² texture
+// (bench/RESULTS.md, "unwrap") read 3%, index 3%, atlas 27%, bake 57%, write 10%; decimation,
+// only when asked for, is given the atlas's share.
 std::vector<std::pair<std::string, double>> step_weights(bool decimate) {
-  std::vector<std::pair<std::string, double>> w{{"read", 0.10}, {"index", 0.05}};
-  if (decimate) w.emplace_back("decimate", 0.15);
-  w.insert(w.end(), {{"atlas", 0.30}, {"bake", 0.35}, {"write", 0.05}});
+  std::vector<std::pair<std::string, double>> w{{"read", 0.03}, {"index", 0.03}};
+  if (decimate) w.emplace_back("decimate", 0.27);
+  w.insert(w.end(), {{"atlas", 0.27}, {"bake", 0.57}, {"write", 0.10}});
   return w;
 }
 

@@ -51,7 +51,9 @@ class UnwrapProgress {
     if (quiet_) return;
     std::size_t k = 0;
     while (k < weights_.size() && weights_[k].first != name) ++k;
-    bar_.update(done_weight_, fmt::format("step {}/{} {}", k + 1, weights_.size(), name));
+    double total = 0.0;
+    for (const auto& [n, w] : weights_) total += w;
+    bar_.update(done_weight_ / total, fmt::format("step {}/{} {}", k + 1, weights_.size(), name));
   }
 
   void done() {

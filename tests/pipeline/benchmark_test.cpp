@@ -227,8 +227,36 @@ TEST(Benchmark, TwoTinyAssetsThenARerunSkipsEverything) {
   std::vector<std::string> log;
   BenchmarkCallbacks cb;
   cb.log = [&](const std::string& line) { log.push_back(line); };
+  std::vector<BenchmarkProgress> progress;
+  cb.progress = [&](const BenchmarkProgress& p) { progress.push_back(p); };
   const BenchmarkResult r1 = run_benchmark(assets, out, options, cb);
   for (const BenchmarkFailure& f : r1.failures) ADD_FAILURE() << f.asset << ": " << f.message;
+  // Progress: per asset degrade, each variant's refine (and its views), evaluate, done; the
+  // fraction never goes back and counts 2 + 4 × 2 units per asset.
+  ASSERT_GE(progress.size(), 10u);
+  for (std::size_t i = 1; i < progress.size(); ++i) {
+    EXPECT_GE(progress[i].fraction, progress[i - 1].fraction) << i << " " << progress[i].stage;
+  }
+  EXPECT_EQ(progress.front().stage, "degrade");
+  EXPECT_EQ(progress.front().fraction, 0.0);
+  EXPECT_EQ(progress.back().stage, "done");
+  EXPECT_DOUBLE_EQ(progress.back().fraction, 1.0);
+  EXPECT_EQ(progress.back().asset, 1);
+  EXPECT_EQ(progress.back().assets, 2);
+  int second_refines = 0, views_done = 0;
+  for (const BenchmarkProgress& p : progress) {
+    if (p.asset == 1 && p.stage == "degrade") {
+      EXPECT_DOUBLE_EQ(p.fraction, 0.5);
+    }
+    if (p.stage == "refine" && p.variant == 1) {
+      ++second_refines;
+      EXPECT_EQ(p.variant_name, "texture-only");
+      EXPECT_DOUBLE_EQ(p.fraction, p.asset * 0.5 + 0.5 * 5.0 / 10.0);
+    }
+    if (p.stage.rfind("refine: view ", 0) == 0) ++views_done;
+  }
+  EXPECT_EQ(second_refines, 2);
+  EXPECT_GE(views_done, 4);  // at least one view per refine
   ASSERT_EQ(r1.assets.size(), 2u);
   EXPECT_EQ(r1.work.degraded, 2);
   EXPECT_EQ(r1.work.refined, 4);

@@ -4,12 +4,20 @@ Protocol (KServe v2 REST), the tensor contract of issue 8 (see contract.py).
 
 Endpoints:
   GET  /v2/health/live, /v2/health/ready      200 {"live"|"ready": true}
-  GET  /v2                                    server metadata
+  GET  /v2                                    server metadata, with the queue's state
   GET  /v2/models/{name}[/versions/1]         model metadata (inputs/outputs, dtypes, shapes)
   GET  /v2/models/{name}[/versions/1]/ready   200 {"name": ..., "ready": true}
   POST /v2/models/{name}[/versions/1]/infer   inference, JSON or binary tensor extension
 Errors are JSON {"error": "..."} with a 4xx status for a bad request (400 malformed, 404 unknown
 model or path, 405 method, 411 no Content-Length, 413 body too large) and 500 when a model fails.
+
+Under load (issue 19): at most --slots inference calls run at once (1 for the real models, which
+share one GPU) and at most --max-queue more wait for a slot. A call beyond them is answered 503
+with Retry-After at once, and so is one that waited --request-timeout seconds without a slot.
+Both refusals, and 413 for a Content-Length above --max-body-bytes, are sent from the headers
+before any body byte is read; the body is then read and dropped when it is within DRAIN_LIMIT of
+the limit (the connection stays usable), else the connection is closed. A connection that makes
+no progress for --io-timeout seconds is dropped.
 
 Only the standard library's http.server and numpy are needed for the server and the stand-in
 models (--stand-in); the real models (models_flux.py, models_marigold.py) are imported only
@@ -20,6 +28,7 @@ import argparse
 import hashlib
 import hmac
 import json
+import math
 import os
 import signal
 import socket
@@ -36,9 +45,75 @@ from protocol import ProtocolError  # noqa: E402
 
 SERVER_NAME = "elevate3d-flux-worker"
 SERVER_VERSION = "1.0"
-# A body this much larger than the limit is still read (and dropped) before answering 413, so
-# that the client sees the answer instead of a reset connection; beyond it the connection closes.
+# After a refusal sent before the body (413, 503), a body of at most this many bytes is still
+# read and dropped, so that a client that writes its whole body before reading sees the answer
+# instead of a reset connection, and the connection stays usable; a larger one closes it.
 DRAIN_LIMIT = 64 << 20
+
+
+class Gate:
+    """The bounded request queue: at most `slots` inference calls run at once, at most `queue`
+    more wait. Retry-After for a refused call: the expected wait until a slot frees for it, from
+    the mean duration of the calls so far (moving average, weight 0.2 on the newest):
+    ceil(mean * (waiting + 1) / slots) seconds, at least 1 and at most 60."""
+
+    def __init__(self, slots, queue):
+        if slots < 1 or queue < 0:
+            raise SystemExit(f"--slots must be >= 1 and --max-queue >= 0 (got {slots}, {queue})")
+        self.slots, self.queue = slots, queue
+        self.cond = threading.Condition()
+        self.running = self.waiting = 0
+        self.mean = 0.0
+        self.completed = 0
+        self.refused = self.timed_out = 0
+
+    def enter(self):
+        """A waiting place for a new call, or False when slots + queue calls hold one."""
+        with self.cond:
+            if self.running + self.waiting >= self.slots + self.queue:
+                self.refused += 1
+                return False
+            self.waiting += 1
+            return True
+
+    def acquire(self, timeout):
+        """Waits up to `timeout` seconds for a slot; on False the caller still holds its waiting
+        place and must leave(False)."""
+        with self.cond:
+            if not self.cond.wait_for(lambda: self.running < self.slots, timeout):
+                self.timed_out += 1
+                return False
+            self.waiting -= 1
+            self.running += 1
+            return True
+
+    def leave(self, ran, seconds=0.0):
+        with self.cond:
+            if ran:
+                self.running -= 1
+                self.completed += 1
+                self.mean = seconds if self.completed == 1 else 0.8 * self.mean + 0.2 * seconds
+            else:
+                self.waiting -= 1
+            self.cond.notify()
+
+    def state(self):
+        """The queue now, for the server metadata (GET /v2): what an operator watches."""
+        with self.cond:
+            return {"slots": self.slots, "max_queue": self.queue, "running": self.running,
+                    "waiting": self.waiting, "refused": self.refused,
+                    "timed_out": self.timed_out, "completed": self.completed,
+                    "mean_call_seconds": round(self.mean, 6)}
+
+    def retry_after(self):
+        with self.cond:
+            return int(min(60, max(1, math.ceil(self.mean * (self.waiting + 1) / self.slots))))
+
+    def busy_message(self, retry_after):
+        with self.cond:
+            return (f"worker busy: {self.running} call(s) running and {self.waiting} waiting "
+                    f"(--slots {self.slots}, --max-queue {self.queue}); retry after "
+                    f"{retry_after} s")
 
 
 class Recorder:
@@ -81,9 +156,10 @@ class Fault:
     (default: every later call) fail with MODE, to test a client's fault handling: 500 or 503
     (an error answer; 503 with Retry-After: 1), hang (no answer: the client's timeout), exit (the
     process dies mid-request, like a killed worker), shape (an output of the wrong shape), dtype
-    (INT32 instead of FP32), nan (NaN values, binary outputs)."""
+    (INT32 instead of FP32), nan (NaN values, binary outputs), slow (the call holds its slot for
+    2 s, then answers normally: fills the queue for the load tests)."""
 
-    MODES = ("500", "503", "hang", "exit", "shape", "dtype", "nan")
+    MODES = ("500", "503", "hang", "exit", "shape", "dtype", "nan", "slow")
 
     def __init__(self, spec):
         parts = spec.split(":")
@@ -109,19 +185,23 @@ class Fault:
 
 
 class Worker:
-    """The served models plus what the handlers share: the size limit and the inference lock."""
+    """The served models plus what the handlers share: the size limit and the request queue."""
 
-    def __init__(self, models, max_body_bytes, serialize, quiet, token=None, recorder=None,
-                 fault=None):
+    def __init__(self, models, max_body_bytes, gate, request_timeout, quiet, token=None,
+                 recorder=None, fault=None):
         self.models = models
         self.recorder = recorder
         self.fault = fault
         # When set, every request but the health checks needs "Authorization: Bearer <token>".
         self.token = token
         self.max_body_bytes = max_body_bytes
-        # Real models share one GPU: run one inference at a time. The stand-ins are pure functions.
-        self.lock = threading.Lock() if serialize else None
+        self.gate = gate
+        self.request_timeout = request_timeout
         self.quiet = quiet
+
+
+class Answered(Exception):
+    """The response has been sent (a refusal before the body); nothing more to answer."""
 
 
 def _split_model_path(parts):
@@ -141,7 +221,7 @@ def _split_model_path(parts):
 class Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     server_version = f"{SERVER_NAME}/{SERVER_VERSION}"
-    # A client that stops sending mid-request is dropped after this many seconds.
+    # A client that stops sending mid-request is dropped after this many seconds (--io-timeout).
     timeout = 120
 
     def setup(self):
@@ -178,7 +258,8 @@ class Handler(BaseHTTPRequestHandler):
         self._send_json(status, {"error": message})
 
     # --- request body ------------------------------------------------------------------------
-    def _read_body(self):
+    def _body_length(self):
+        """The Content-Length, checked; 413 (answered before the body is read) above the limit."""
         if "chunked" in self.headers.get("Transfer-Encoding", "").lower():
             self.close_connection = True
             raise ProtocolError(411, "chunked requests are not supported; send Content-Length")
@@ -194,12 +275,23 @@ class Handler(BaseHTTPRequestHandler):
             self.close_connection = True
             raise ProtocolError(400, f"bad Content-Length {length_text!r}") from None
         if length > self.worker.max_body_bytes:
-            if length - self.worker.max_body_bytes <= DRAIN_LIMIT:
-                self._drain(length)
-            else:
-                self.close_connection = True
-            raise ProtocolError(413, f"request body of {length} bytes exceeds the limit of "
-                                f"{self.worker.max_body_bytes} bytes (--max-body-bytes)")
+            self._refuse_unread(length, 413, f"request body of {length} bytes exceeds the limit "
+                                f"of {self.worker.max_body_bytes} bytes (--max-body-bytes)")
+            raise Answered()
+        return length
+
+    def _refuse_unread(self, length, status, message, extra=None):
+        """Answers before reading the body, then drops a body within DRAIN_LIMIT (the connection
+        stays usable) or closes the connection."""
+        if length > DRAIN_LIMIT:
+            self.close_connection = True
+        self._send(status, json.dumps({"error": message}).encode(), extra=extra)
+        if not self.close_connection:
+            self._drain(length)
+
+    def _read_body(self, length=None):
+        if length is None:
+            length = self._body_length()
         # One allocation, filled in place: tensors are decoded from it without another copy.
         body = bytearray(length)
         view = memoryview(body)
@@ -263,6 +355,8 @@ class Handler(BaseHTTPRequestHandler):
         try:
             self._check_token()
             action()
+        except Answered:
+            pass
         except ProtocolError as err:
             self._send_error_json(err.status, err.message)
         except (BrokenPipeError, ConnectionResetError, TimeoutError):
@@ -282,7 +376,8 @@ class Handler(BaseHTTPRequestHandler):
         parts = self._route()
         if parts in ([], [""]):
             self._send_json(200, {"name": SERVER_NAME, "version": SERVER_VERSION,
-                                  "extensions": ["binary_tensor_data"]})
+                                  "extensions": ["binary_tensor_data"],
+                                  "queue": self.worker.gate.state()})
             return
         if parts == ["health", "live"]:
             self._send_json(200, {"live": True})
@@ -313,21 +408,52 @@ class Handler(BaseHTTPRequestHandler):
             raise ProtocolError(404, f"no such endpoint '{self.path}'; POST "
                                 f"/v2/models/NAME/infer")
         model = self.worker.models.get(split[0])
-        body = self._read_body()
-        if model is None:
-            self._model(split[0])  # raises 404 with the list of models
+        length = self._body_length()
+        gate = self.worker.gate
+        if not gate.enter():
+            retry = gate.retry_after()
+            self._refuse_unread(length, 503, gate.busy_message(retry),
+                                {"Retry-After": str(retry)})
+            return
+        arrived = time.monotonic()
+        ran, start = False, 0.0
+        try:
+            body = self._read_body(length)
+            if model is None:
+                self._model(split[0])  # raises 404 with the list of models
+            # Decoded and checked before the slot is taken: the slot is for the model alone.
+            call = self._decode(model, body)
+            timeout = self.worker.request_timeout - (time.monotonic() - arrived)
+            if not gate.acquire(max(0.0, timeout)):
+                retry = gate.retry_after()
+                self._send(503, json.dumps({"error": (
+                    f"no slot became free within the request timeout of "
+                    f"{self.worker.request_timeout:g} s (--request-timeout); retry after "
+                    f"{retry} s")}).encode(), extra={"Retry-After": str(retry)})
+                return
+            ran, start = True, time.perf_counter()
+            self._infer(model, *call)
+        finally:
+            gate.leave(ran, time.perf_counter() - start if ran else 0.0)
+
+    def _decode(self, model, body):
         header_length = self._header_length(len(body))
         inputs, request = protocol.parse_request(body, header_length, model.inputs)
         selection = protocol.requested_outputs(request, model.outputs)
         request_id = request.get("id")
         if request_id is not None and not isinstance(request_id, str):
             raise ProtocolError(400, "'id' must be a string")
+        return inputs, selection, request_id
+
+    def _infer(self, model, inputs, selection, request_id):
         fault = self.worker.fault
         mode = fault.mode if fault is not None and fault.fires(model.name) else None
         if mode == "exit":
             os._exit(3)
         if mode == "hang":
             time.sleep(3600)
+        if mode == "slow":
+            time.sleep(2)
         if mode in ("500", "503"):
             if mode == "503":
                 self._send(503, json.dumps({"error": "fault injected: busy"}).encode(),
@@ -335,11 +461,7 @@ class Handler(BaseHTTPRequestHandler):
                 return
             raise ProtocolError(500, "fault injected: model failure")
         start = time.perf_counter()
-        if self.worker.lock is not None:
-            with self.worker.lock:
-                outputs = model.infer(inputs)
-        else:
-            outputs = model.infer(inputs)
+        outputs = model.infer(inputs)
         elapsed = time.perf_counter() - start
         if self.worker.recorder is not None and model.name == "flux_velocity":
             self.worker.recorder.velocity(inputs, model.outputs[0].shape[-1])
@@ -439,7 +561,20 @@ def parse_args(argv):
     parser.add_argument("--models", default=",".join(contract.NAMES),
                         help="comma-separated subset of models to serve")
     parser.add_argument("--max-body-bytes", type=int, default=512 << 20,
-                        help="largest request body accepted (default 512 MiB)")
+                        help="largest request body accepted (default 512 MiB); a larger "
+                             "Content-Length is answered 413 before the body is read")
+    parser.add_argument("--slots", type=int,
+                        help="inference calls run at once (default 1 for the real models, which "
+                             "share one GPU; 4 for the stand-ins)")
+    parser.add_argument("--max-queue", type=int, default=16,
+                        help="inference calls that may wait for a slot (default 16); more are "
+                             "answered 503 with Retry-After before their body is read")
+    parser.add_argument("--request-timeout", type=float, default=120.0,
+                        help="seconds a call may wait for a slot, then 503 with Retry-After "
+                             "(default 120)")
+    parser.add_argument("--io-timeout", type=float, default=120.0,
+                        help="seconds a connection may make no progress before it is dropped "
+                             "(default 120)")
     parser.add_argument("--quiet", action="store_true", help="no per-request log lines")
     parser.add_argument("--stand-in", action="store_true",
                         help="serve the closed-form numpy stand-ins (standin.py), no GPU")
@@ -491,11 +626,16 @@ def main(argv=None):
         if not token:
             raise SystemExit(f"--token-env {args.token_env}: that environment variable is unset "
                              f"or empty")
+    if args.request_timeout <= 0 or args.io_timeout <= 0:
+        raise SystemExit("--request-timeout and --io-timeout must be > 0 seconds")
     models = load_models(args)
-    worker = Worker(models, args.max_body_bytes, serialize=not args.stand_in, quiet=args.quiet,
-                    token=token, recorder=Recorder(args.record) if args.record else None,
+    slots = args.slots if args.slots is not None else (4 if args.stand_in else 1)
+    worker = Worker(models, args.max_body_bytes, Gate(slots, args.max_queue),
+                    args.request_timeout, quiet=args.quiet, token=token,
+                    recorder=Recorder(args.record) if args.record else None,
                     fault=Fault(args.fault) if args.fault else None)
-    server = Server((args.host, args.port), Handler)
+    handler = type("ConfiguredHandler", (Handler,), {"timeout": args.io_timeout})
+    server = Server((args.host, args.port), handler)
     server.worker = worker
     host, port = server.server_address[:2]
     if args.port_file:

@@ -687,5 +687,123 @@ class PromptCacheRecordFaultTest(unittest.TestCase):
             np.testing.assert_array_equal(n[:, 0, 0], [0.0, 0.0, 1.0])
 
 
+class LoadTest(unittest.TestCase):
+    """Issue 19: the bounded queue (503 with Retry-After, answered before the body), the request
+    timeout, and 413 answered from the headers. The call that fills the queue is held by the
+    `slow` fault (2 s in its slot), and the tests wait for the worker to report it running
+    (GET /v2's queue state), so that "the queue is full" is a fact, not a guess about timing."""
+
+    ENCODE = "/v2/models/flux_vae_encode/infer"
+
+    @staticmethod
+    def wait_running(worker, n=1):
+        conn = worker.connect()
+        try:
+            for _ in range(600):  # at most ~30 s: a broken worker fails the test, not hangs it
+                status, meta = get_json(conn, "/v2")
+                if status == 200 and meta["queue"]["running"] >= n:
+                    return meta["queue"]
+                threading.Event().wait(0.05)
+        finally:
+            conn.close()
+        raise AssertionError("the held call never started")
+
+    @staticmethod
+    def slow_call(worker, results):
+        conn = worker.connect()
+        results.append(infer_binary(conn, "flux_vae_encode",
+                                    {"image": np.zeros((1, 3, 8, 8), np.float32)}))
+        conn.close()
+
+    @staticmethod
+    def headers_only(worker, path, length):
+        """Sends a POST's headers and no body; returns the answer's head and the socket."""
+        sock = socket.create_connection((worker.host, worker.port), timeout=10)
+        sock.sendall(f"POST {path} HTTP/1.1\r\nHost: x\r\nContent-Length: {length}\r\n\r\n"
+                     .encode())
+        reply = b""
+        while b"\r\n\r\n" not in reply:
+            chunk = sock.recv(65536)  # times out (test error) if the worker waits for the body
+            if not chunk:
+                break
+            reply += chunk
+        return reply, sock
+
+    def test_full_queue_is_refused_with_503_before_the_body(self):
+        worker = WorkerProcess("--slots", "1", "--max-queue", "0",
+                               "--fault", "flux_vae_encode:0:slow:1")
+        try:
+            results = []
+            held = threading.Thread(target=self.slow_call, args=(worker, results))
+            held.start()
+            queue = self.wait_running(worker)
+            self.assertEqual((queue["slots"], queue["max_queue"]), (1, 0))
+            reply, sock = self.headers_only(worker, self.ENCODE, 200)
+            self.assertTrue(reply.startswith(b"HTTP/1.1 503"), reply[:200])
+            self.assertIn(b"Retry-After: 1\r\n", reply)
+            # The refusal is answered, the body then read and dropped: the connection goes on.
+            while not reply.endswith(b"}"):
+                reply += sock.recv(65536)
+            self.assertIn(b"worker busy: 1 call(s) running and 0 waiting", reply)
+            sock.sendall(b" " * 200 + b"GET /v2/health/ready HTTP/1.1\r\nHost: x\r\n\r\n")
+            self.assertTrue(sock.recv(65536).startswith(b"HTTP/1.1 200"))
+            sock.close()
+            # Health and metadata are not queued.
+            conn = worker.connect()
+            self.assertEqual(get_json(conn, "/v2/health/ready")[0], 200)
+            self.assertEqual(get_json(conn, "/v2/models/normals")[0], 200)
+            conn.close()
+            held.join(30)
+            self.assertEqual(results[0][0], 200)
+            # The slot is free again: the next call runs.
+            conn = worker.connect()
+            status, _ = infer_binary(conn, "flux_vae_encode",
+                                     {"image": np.zeros((1, 3, 8, 8), np.float32)})
+            self.assertEqual(status, 200)
+            self.assertEqual(get_json(conn, "/v2")[1]["queue"]["refused"], 1)
+            conn.close()
+        finally:
+            worker.close()
+
+    def test_a_call_waiting_past_the_request_timeout_gets_503(self):
+        worker = WorkerProcess("--slots", "1", "--max-queue", "1", "--request-timeout", "0.5",
+                               "--fault", "flux_vae_encode:0:slow:1")
+        try:
+            results = []
+            held = threading.Thread(target=self.slow_call, args=(worker, results))
+            held.start()
+            self.wait_running(worker)
+            conn = worker.connect()
+            status, headers, data = request(
+                conn, "POST", self.ENCODE, json.dumps({"inputs": [{
+                    "name": "image", "datatype": "FP32", "shape": [1, 3, 8, 8],
+                    "data": [0.0] * 192}]}).encode())
+            self.assertEqual(status, 503, data)
+            self.assertIn("request timeout of 0.5 s", json.loads(data)["error"])
+            self.assertGreaterEqual(int(headers["retry-after"]), 1)
+            self.assertEqual(get_json(conn, "/v2")[1]["queue"]["timed_out"], 1)
+            conn.close()
+            held.join(30)
+            self.assertEqual(results[0][0], 200)
+        finally:
+            worker.close()
+
+    def test_413_is_answered_before_the_body_and_the_connection_goes_on(self):
+        worker = WorkerProcess("--max-body-bytes", "4096")
+        try:
+            reply, sock = self.headers_only(worker, self.ENCODE, 5000)
+            self.assertTrue(reply.startswith(b"HTTP/1.1 413"), reply[:200])
+            while not reply.endswith(b"}"):
+                reply += sock.recv(65536)
+            self.assertIn(b"request body of 5000 bytes exceeds the limit of 4096", reply)
+            # The body the client sends anyway is dropped; the next request on the connection
+            # is answered.
+            sock.sendall(b"x" * 5000 + b"GET /v2/health/ready HTTP/1.1\r\nHost: x\r\n\r\n")
+            self.assertTrue(sock.recv(65536).startswith(b"HTTP/1.1 200"))
+            sock.close()
+        finally:
+            worker.close()
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)

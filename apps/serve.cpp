@@ -28,6 +28,9 @@ struct ServeArgs {
   int downsample = 1;
   double max_request_mb = 512.0;
   int threads = 4;
+  int max_queue = 16;
+  double request_timeout = 120.0;
+  double io_timeout = 30.0;
   int prior_cache = 4;
   std::string token_env;
 };
@@ -45,6 +48,9 @@ void run_serve(const ServeArgs& a) {
   o.working_downsample = a.downsample;
   o.max_request_bytes = static_cast<std::size_t>(a.max_request_mb * 1024.0 * 1024.0);
   o.threads = a.threads;
+  o.max_queue = a.max_queue;
+  o.request_timeout_s = a.request_timeout;
+  o.io_timeout_s = a.io_timeout;
   o.prior_cache = a.prior_cache;
   if (!a.token_env.empty()) {
     const char* t = std::getenv(a.token_env.c_str());
@@ -73,13 +79,19 @@ void run_serve(const ServeArgs& a) {
   });
   std::printf("listening on http://%s:%d\n", o.host.c_str(), port);
   std::fflush(stdout);
-  spdlog::info("serve: built-in models at downsample {}, request limit {} bytes, {} threads",
-               o.working_downsample, o.max_request_bytes, o.threads);
+  spdlog::info(
+      "serve: built-in models at downsample {}, request limit {} bytes, {} call(s) at once, "
+      "{} waiting at most (then 503), {} s request timeout",
+      o.working_downsample, o.max_request_bytes, o.threads, o.max_queue, o.request_timeout_s);
   server.run();
   done = true;
   pthread_kill(watcher.native_handle(), SIGTERM);  // wakes the watcher when run() ended otherwise
   watcher.join();
-  spdlog::info("serve: stopped");
+  const ServeStats st = server.stats();
+  spdlog::info(
+      "serve: stopped after {} call(s) (mean {:.3f} s); refused: {} busy, {} timed out, "
+      "{} too large",
+      st.calls, st.mean_call_seconds, st.refused_busy, st.timed_out, st.too_large);
 }
 
 }  // namespace
@@ -92,9 +104,22 @@ Command add_serve(CLI::App& app) {
   app.add_option("--downsample", a->downsample,
                  "Built-in codec working downsample (clients must use the same)")
       ->capture_default_str();
-  app.add_option("--max-request-mb", a->max_request_mb, "Largest accepted request body (MiB)")
+  app.add_option("--max-request-mb", a->max_request_mb,
+                 "Largest accepted request body (MiB); a larger Content-Length is answered 413 "
+                 "before the body is read")
       ->capture_default_str();
-  app.add_option("--threads", a->threads, "Requests served at once")->capture_default_str();
+  app.add_option("--threads", a->threads, "Inference calls run at once")->capture_default_str();
+  app.add_option("--max-queue", a->max_queue,
+                 "Inference calls that may wait for a free thread; more are answered 503 with "
+                 "Retry-After, before their body is read")
+      ->capture_default_str();
+  app.add_option("--request-timeout", a->request_timeout,
+                 "Seconds a call may wait for a free thread (then 503 with Retry-After)")
+      ->capture_default_str();
+  app.add_option("--io-timeout", a->io_timeout,
+                 "Seconds a read or write on a connection may make no progress (then the "
+                 "connection is dropped)")
+      ->capture_default_str();
   app.add_option("--prior-cache", a->prior_cache,
                  "Patch priors kept (by exemplar content) between velocity calls")
       ->capture_default_str();

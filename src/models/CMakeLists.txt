@@ -29,7 +29,7 @@ target_link_libraries(elevate3d_remote
 
 # `elevate3d serve`: the protocol server of the built-in models (models/builtin_prior.hpp builds
 # its prior as the builtin backend does).
-add_library(elevate3d_serve STATIC remote/server.cpp)
+add_library(elevate3d_serve STATIC remote/server.cpp remote/server_http.cpp remote/admission.cpp)
 target_link_libraries(elevate3d_serve
   PUBLIC elevate3d_models elevate3d_remote
   PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)

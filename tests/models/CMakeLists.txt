@@ -15,3 +15,8 @@ e3d_add_test(test_remote_protocol
 e3d_add_test(test_remote_server
   SOURCES remote_server_test.cpp
   LIBS elevate3d_serve elevate3d_backends PkgConfig::HTTPLIB Threads::Threads)
+# `elevate3d serve` under load (issue 19): bounded queue, 503 with Retry-After before the body,
+# the client's retries after it, the request timeout and 413 from the headers.
+e3d_add_test(test_serve_load
+  SOURCES serve_load_test.cpp
+  LIBS elevate3d_serve elevate3d_remote Threads::Threads)

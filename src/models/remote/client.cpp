@@ -1,7 +1,10 @@
 #include "models/remote/client.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
+#include <random>
 #include <thread>
 #include <utility>
 
@@ -21,7 +24,30 @@ std::pair<time_t, time_t> split_seconds(double s) {
   return {sec, std::min<time_t>(usec, 999'999)};
 }
 
-bool retryable_status(int status) { return status == 502 || status == 503 || status == 504; }
+bool retryable_status(int status) {
+  return status == 429 || status == 502 || status == 503 || status == 504;
+}
+
+// Retry-After as delta-seconds ("3"; a fraction such as "0.5" is taken too); nullopt for an
+// HTTP date or anything else (then the exponential backoff applies).
+std::optional<double> retry_after_seconds(const std::string& value) {
+  if (value.empty()) return std::nullopt;
+  try {
+    std::size_t used = 0;
+    const double s = std::stod(value, &used);
+    if (used != value.size() || !std::isfinite(s) || s < 0.0) return std::nullopt;
+    return s;
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+// A uniform number in [0, 1) (a retry's jitter; rare enough that a random_device per call costs
+// nothing, and no generator state is shared between threads).
+double unit_random() {
+  std::random_device rd;
+  return std::uniform_real_distribution<double>(0.0, 1.0)(rd);
+}
 
 }  // namespace
 
@@ -46,8 +72,9 @@ OipClient::OipClient(RemoteClientOptions options) : options_(std::move(options))
   if (options_.connect_timeout_s <= 0.0 || options_.call_timeout_s <= 0.0) {
     throw InputError("remote timeouts must be > 0 seconds");
   }
-  if (options_.retries < 0 || options_.backoff_s < 0.0) {
-    throw InputError("remote retries and backoff must be ≥ 0");
+  if (options_.retries < 0 || options_.backoff_s < 0.0 || !(options_.retry_jitter >= 0.0) ||
+      !(options_.max_retry_wait_s >= 0.0)) {
+    throw InputError("remote retries, backoff, jitter and the longest wait must be ≥ 0");
   }
 }
 
@@ -58,11 +85,16 @@ std::string OipClient::where(const std::string& model) const {
 OipClient::Reply OipClient::send(const std::string& method, const std::string& path,
                                  const std::string& model, const oip::WireMessage* body) const {
   std::string last_error;
-  double wait = options_.backoff_s;
+  double backoff = options_.backoff_s;
+  double retry_after = -1.0;  // the last answer's Retry-After; negative: none
   for (int attempt = 0; attempt <= options_.retries; ++attempt) {
     if (attempt > 0) {
+      const double base = retry_after >= 0.0 ? retry_after : backoff;
+      const double wait =
+          std::min(options_.max_retry_wait_s, base * (1.0 + options_.retry_jitter * unit_random()));
       std::this_thread::sleep_for(std::chrono::duration<double>(wait));
-      wait *= 2.0;
+      backoff *= 2.0;
+      retry_after = -1.0;
     }
     httplib::Client cli(scheme_host_port_);
     const auto [cs, cus] = split_seconds(options_.connect_timeout_s);
@@ -106,6 +138,7 @@ OipClient::Reply OipClient::send(const std::string& method, const std::string& p
     }
     if (retryable_status(r.status) && attempt < options_.retries) {
       last_error = "HTTP " + std::to_string(r.status) + ": " + oip::decode_error(r.body);
+      retry_after = retry_after_seconds(res->get_header_value("Retry-After")).value_or(-1.0);
       continue;
     }
     return r;

@@ -6,8 +6,12 @@
 // Retries. Every call this project makes is safe to repeat: GET requests, and inference on the
 // contract's models, which are pure functions of their inputs (no server-side state a repeat
 // could corrupt; the built-in server's prior cache only saves work). A call is retried on a
-// transport failure (refused, reset, timed out) and on 502/503/504 (a proxy or a server not yet
-// ready); never on another 4xx or on 500, whose answer a repeat would not change.
+// transport failure (refused, reset, timed out) and on 429/502/503/504 (a busy server, a proxy or
+// a server not yet ready); never on another 4xx or on 500, whose answer a repeat would not
+// change. The wait before retry k (k = 1, 2, ...) is the server's Retry-After when it sent one
+// (503 from a full queue, issue 19), else backoff_s × 2^(k−1); either is stretched by a random
+// factor in [1, 1 + retry_jitter) so that clients refused together do not come back together,
+// and capped at max_retry_wait_s. At most `retries` retries, whatever the server says.
 //
 // Thread safety: one OipClient may be used from several threads at once; each call makes its own
 // cpp-httplib client (a new connection per call: ~0.1 ms on loopback, small against the tensors).
@@ -40,10 +44,12 @@ struct RemoteClientOptions {
   // Per call: reading the answer of one inference may take this long (a FLUX step on a GPU takes
   // about a second; on a busy server much longer).
   double call_timeout_s = 600.0;
-  int retries = 2;           // extra attempts after the first
-  double backoff_s = 0.5;    // wait before the first retry; doubled each time
-  std::string bearer_token;  // "Authorization: Bearer <token>" when not empty
-  bool binary = true;        // binary tensor extension for inputs and outputs (else JSON)
+  int retries = 2;               // extra attempts after the first
+  double backoff_s = 0.5;        // wait before the first retry; doubled each time
+  double retry_jitter = 0.5;     // waits are stretched by a random factor in [1, 1 + this)
+  double max_retry_wait_s = 60;  // cap of one wait (a Retry-After beyond it included)
+  std::string bearer_token;      // "Authorization: Bearer <token>" when not empty
+  bool binary = true;            // binary tensor extension for inputs and outputs (else JSON)
 };
 
 class OipClient {

@@ -1,15 +1,11 @@
 #include "models/remote/server.hpp"
 
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <list>
 #include <mutex>
-#include <thread>
 #include <utility>
 
-#include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include "core/error.hpp"
@@ -17,6 +13,7 @@
 #include "models/pixel_codec.hpp"
 #include "models/remote/contract.hpp"
 #include "models/remote/protocol.hpp"
+#include "models/remote/server_http.hpp"
 
 namespace e3d {
 
@@ -121,10 +118,6 @@ struct ModelServer::Impl {
   std::vector<ModelMetadata> models;
   mutable std::mutex cache_mutex;
   mutable std::list<std::pair<std::uint64_t, std::shared_ptr<const PatchPriorVelocity>>> cache;
-  httplib::Server http;
-  std::atomic<bool> run_entered{false};
-  std::atomic<bool> run_exited{false};
-  std::atomic<bool> stop_requested{false};
 };
 
 namespace {
@@ -372,6 +365,11 @@ ModelServer::ModelServer(ServeOptions options) : options_(std::move(options)) {
     throw InputError("serve: the request limit must be ≥ 1 KiB");
   if (options_.port < 0 || options_.port > 65535) throw InputError("serve: port out of range");
   impl_ = std::make_unique<Impl>(options_);
+  transport_ = std::make_unique<ServeTransport>(
+      options_, [this](std::string_view method, std::string_view path, std::string_view body,
+                       std::optional<std::size_t> json_size, std::string_view authorization) {
+        return handle(method, path, body, json_size, authorization);
+      });
 }
 
 ModelServer::~ModelServer() = default;
@@ -397,79 +395,12 @@ ServeReply ModelServer::handle(std::string_view method, std::string_view path,
   }
 }
 
-int ModelServer::bind() {
-  httplib::Server& s = impl_->http;
-  s.set_payload_max_length(options_.max_request_bytes);
-  s.set_tcp_nodelay(true);  // see client.cpp: no Nagle delay between headers and body
-  const int threads = options_.threads;
-  s.new_task_queue = [threads] {
-    return new httplib::ThreadPool(static_cast<std::size_t>(threads));
-  };
-  auto serve = [this](const httplib::Request& req, httplib::Response& res) {
-    std::optional<std::size_t> json_size;
-    const std::string header(oip::kHeaderLengthHeader);
-    ServeReply r;
-    if (req.has_header(header.c_str())) {
-      try {
-        json_size = static_cast<std::size_t>(std::stoull(req.get_header_value(header.c_str())));
-      } catch (const std::exception&) {
-        r = error_reply(400, header + " is not a byte count");
-      }
-    }
-    if (r.body.empty()) {
-      r = handle(req.method, req.path, req.body, json_size, req.get_header_value("Authorization"));
-    }
-    res.status = r.status;
-    if (r.json_size) {
-      res.set_header(header.c_str(), std::to_string(*r.json_size));
-      res.set_content(r.body, "application/octet-stream");
-    } else {
-      res.set_content(r.body, "application/json");
-    }
-  };
-  s.Get(".*", serve);
-  s.Post(".*", serve);
-  s.Put(".*", serve);
-  s.Delete(".*", serve);
-  // cpp-httplib's own refusals (413 above the size limit, 400 for a bad request line) come
-  // without a body; give them the protocol's error body.
-  s.set_error_handler([this](const httplib::Request&, httplib::Response& res) {
-    if (!res.body.empty()) return;
-    const std::string msg = res.status == 413
-                                ? "request body exceeds the server's limit of " +
-                                      std::to_string(options_.max_request_bytes) + " bytes"
-                                : "HTTP " + std::to_string(res.status);
-    res.set_content(oip::encode_error(msg), "application/json");
-  });
-  s.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
-    res.status = 500;
-    res.set_content(oip::encode_error("internal error"), "application/json");
-  });
-  int port = options_.port;
-  if (port == 0) {
-    port = s.bind_to_any_port(options_.host);
-    if (port < 0) throw IoError("serve: cannot bind " + options_.host + " to a free port");
-  } else if (!s.bind_to_port(options_.host, port)) {
-    throw IoError("serve: cannot bind " + options_.host + ":" + std::to_string(port) +
-                  " (in use? try --port 0 for a free one)");
-  }
-  return port;
-}
+int ModelServer::bind() { return transport_->bind(); }
 
-void ModelServer::run() {
-  impl_->run_entered = true;
-  if (!impl_->stop_requested) impl_->http.listen_after_bind();
-  impl_->run_exited = true;
-}
+void ModelServer::run() { transport_->run(); }
 
-void ModelServer::stop() {
-  // cpp-httplib's stop() does nothing before its accept loop is running; a stop() that comes
-  // early (a signal during start-up) must still end run(), so wait for the loop, then stop it.
-  impl_->stop_requested = true;
-  while (impl_->run_entered && !impl_->run_exited) {
-    if (impl_->http.is_running()) impl_->http.stop();
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-}
+void ModelServer::stop() { transport_->stop(); }
+
+ServeStats ModelServer::stats() const { return transport_->stats(); }
 
 }  // namespace e3d

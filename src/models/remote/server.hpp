@@ -18,8 +18,13 @@
 // {v}] (metadata), /v2/models/{m}[/versions/{v}]/ready; POST /v2/models/{m}[/versions/{v}]/infer.
 // Every input is validated (name declared, datatype, shape against the metadata, finite values,
 // model-specific sizes); anything malformed gets 400 and {"error": ...}; an unknown model or
-// route 404; a body above max_request_bytes 413; a model failure 500. A request never takes the
-// server down.
+// route 404; a body above max_request_bytes 413 (from its Content-Length, before the body is
+// read); a model failure 500. A request never takes the server down.
+//
+// Under load (issue 19; the HTTP side is server_http.hpp): at most `threads` inference calls run
+// at once and at most `max_queue` more wait; beyond that a call is answered 503 with Retry-After
+// at once, as is one that waited longer than request_timeout_s for a slot. Reads and writes on a
+// connection give up after io_timeout_s without progress.
 //
 // Concurrency: requests are served by a thread pool. The models are immutable once built
 // (PatchPriorVelocity's index is built in its constructor and only read by velocity()), so
@@ -28,6 +33,8 @@
 
 #include <atomic>
 #include <cstddef>
+#include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -39,17 +46,34 @@
 
 namespace e3d {
 
+class ServeTransport;
+
 struct ServeOptions {
   std::string host = "127.0.0.1";  // loopback by default: put a proxy in front to expose it
   int port = 8000;                 // 0: a free port (bind() returns it)
   std::size_t max_request_bytes = std::size_t{512} << 20;
-  int threads = 4;  // concurrent requests (each uses OpenMP inside)
+  int threads = 4;     // inference calls run at once (each uses OpenMP inside)
+  int max_queue = 16;  // inference calls that may wait for one of them; more are answered 503
+  double request_timeout_s = 120.0;  // the longest a call waits for a slot (then 503)
+  double io_timeout_s = 30.0;        // a read or write on a connection without progress
   // The built-in models (the builtin backend's defaults, backends/backend.hpp).
   int working_downsample = 1;
   std::vector<int> self_exemplar_factors = {2, 4, 8};
   PatchPriorOptions patch = builtin_patch_defaults();
   int prior_cache = 4;
   std::string bearer_token;  // when set, every request must carry "Authorization: Bearer <it>"
+  // Testing: called in an inference request's thread once it holds its slot, before the model
+  // runs (a test blocks here to fill the queue deterministically).
+  std::function<void(std::string_view path)> on_call_start;
+};
+
+// What the HTTP side has done since bind(), for logs and tests.
+struct ServeStats {
+  std::int64_t calls = 0;         // inference calls that ran a model
+  std::int64_t refused_busy = 0;  // 503: slots and queue full
+  std::int64_t timed_out = 0;     // 503: no slot within request_timeout_s
+  std::int64_t too_large = 0;     // 413 from the Content-Length
+  double mean_call_seconds = 0.0;
 };
 
 // An answer without HTTP: what the server sends for a request.
@@ -81,11 +105,14 @@ class ModelServer {
   void stop();
 
   [[nodiscard]] const ServeOptions& options() const { return options_; }
+  // Thread-safe.
+  [[nodiscard]] ServeStats stats() const;
 
  private:
   struct Impl;
   ServeOptions options_;
   std::unique_ptr<Impl> impl_;
+  std::unique_ptr<ServeTransport> transport_;
 };
 
 }  // namespace e3d

@@ -8,6 +8,7 @@ add_executable(elevate3d
   render.cpp
   eval.cpp
   benchmark.cpp
+  batch.cpp
   serve.cpp
   doctor.cpp
   report.cpp

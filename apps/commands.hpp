@@ -21,7 +21,10 @@ Command add_enhance(CLI::App& app);
 Command add_integrate(CLI::App& app);
 Command add_refine(CLI::App& app);
 Command add_eval(CLI::App& app);
-Command add_benchmark(CLI::App& app);
+// The whole command line (argv) is given to the commands that start child processes of this
+// binary with the same arguments.
+Command add_benchmark(CLI::App& app, const std::vector<std::string>& argv);
+Command add_batch(CLI::App& app, const std::vector<std::string>& argv);
 Command add_serve(CLI::App& app);
 Command add_doctor(CLI::App& app);
 Command add_report(CLI::App& app);

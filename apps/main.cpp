@@ -101,8 +101,13 @@ int main(int argc, char** argv) {
       e3d::cli::add_refine);
   add("eval", "Measure a refinement: texture and geometry metrics of LQ and refined against HQ",
       e3d::cli::add_eval);
+  const std::vector<std::string> args(argv, argv + argc);
   add("benchmark", "Degrade, refine (several variants) and evaluate every model of a folder",
-      e3d::cli::add_benchmark);
+      [&](CLI::App& sub) { return e3d::cli::add_benchmark(sub, args); });
+  add("batch",
+      "Refine a collection (a folder or a list), one shard of it per run (Slurm array task, "
+      "Kubernetes Indexed Job), or merge the shards' records into one table",
+      [&](CLI::App& sub) { return e3d::cli::add_batch(sub, args); });
   add("serve", "Serve the built-in models over the Open Inference Protocol (KServe v2 REST)",
       e3d::cli::add_serve);
   add("doctor",

@@ -14,8 +14,8 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
-#include "backends/registry.hpp"
 #include "apps/progress.hpp"
+#include "backends/registry.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"

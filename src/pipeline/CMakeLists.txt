@@ -16,3 +16,7 @@ target_link_libraries(elevate3d_pipeline
 target_sources(elevate3d_pipeline PRIVATE benchmark.cpp benchmark_assets.cpp benchmark_tables.cpp)
 target_link_libraries(elevate3d_pipeline PUBLIC elevate3d_eval)
 target_sources(elevate3d_pipeline PRIVATE run_state.cpp)
+# `elevate3d batch` (issue 19): manifests, shards, completion records, child processes, merge;
+# the benchmark above runs through it.
+target_sources(elevate3d_pipeline PRIVATE
+  batch.cpp batch_manifest.cpp batch_object.cpp batch_records.cpp child_process.cpp)

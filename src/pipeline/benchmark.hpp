@@ -95,17 +95,30 @@ struct BenchmarkAsset {
 [[nodiscard]] std::vector<BenchmarkAsset> find_benchmark_assets(
     const std::filesystem::path& dir, const std::filesystem::path& exclude = {});
 
-struct BenchmarkOptions {
-  RefineConfig config;                     // base run configuration; variants override it
-  std::vector<BenchmarkVariant> variants;  // empty: every default variant
-  DegradeOptions degrade;                  // the paper's protocol by default
+// Everything a batch run (pipeline/batch.hpp) needs besides the manifest; a benchmark's options
+// are the same (BenchmarkOptions), with the evaluation on.
+struct BatchOptions {
+  RefineConfig config;                     // base run configuration; objects and variants add
+  std::vector<BenchmarkVariant> variants;  // empty: {full} (benchmark: every default variant)
+  // Degrade each object, refine the degraded copy and evaluate the results against the object.
+  bool evaluate = false;
+  DegradeOptions degrade;  // the paper's protocol by default
   EvalOptions eval;
   bool write_eval_reports = true;  // <variant>/eval/ (contact sheet, plot, metrics.md)
   // false: start no refine; variants not refined yet are left out of the tables (listed in
-  // BenchmarkResult::not_run), e.g. to tabulate a benchmark that is still running elsewhere or
-  // was stopped. Degrading and evaluating still run where their outputs are missing.
+  // BenchmarkResult::not_run), e.g. to tabulate a benchmark that is still running elsewhere.
   bool refine_missing = true;
+  // Per object, in seconds (0: no limit). Needs child_command: only a process can be stopped.
+  double timeout_per_object_s = 0.0;
+  // The command that runs one object (argv; "--object ID" is appended), e.g. this binary with
+  // the batch command's own arguments; empty: every object in this process.
+  std::vector<std::string> child_command;
+  // The file an object run in this process reports its progress to (what a child writes and its
+  // parent reads, to show and to record where a stopped child was); empty: none.
+  std::filesystem::path progress_file;
 };
+
+using BenchmarkOptions = BatchOptions;
 
 // The metrics of one model (LQ or a variant) on one asset, keyed as in benchmark_metric_columns().
 // NaN where the evaluation gave none (e.g. the refine time of LQ).
@@ -119,8 +132,9 @@ struct BenchmarkRow {
 struct BenchmarkFailure {
   std::string asset;
   std::string model;  // "LQ", a variant name, or empty when the whole asset failed
-  std::string stage;  // "load", "degrade", "refine", "evaluate"
+  std::string stage;  // "load", "degrade", "refine", "evaluate", "timeout", "process"
   std::string message;
+  std::string view;  // the view a refine had reached ("view 3 (yaw 90, pitch 45)"), or empty
 };
 
 // Mean and sample standard deviation (n − 1; NaN for n < 2) over the assets on which a model
@@ -134,6 +148,7 @@ struct BenchmarkAggregate {
 
 // What one run did: how many steps ran and how many were skipped because their outputs existed.
 struct BenchmarkWork {
+  int objects_skipped = 0;  // objects whose completion record matched (batch.hpp): no step ran
   int degraded = 0, degrade_skipped = 0;
   int refined = 0, refine_skipped = 0;
   int evaluated = 0, evaluate_skipped = 0;
@@ -152,6 +167,7 @@ struct BenchmarkResult {
   double seconds_total = 0.0;   // wall time of this run
   double seconds_refine = 0.0;  // sum of the refine times in the rows (runs skipped included)
   std::map<std::string, std::string> settings;  // the run's main settings, for the report
+  bool evaluate = true;  // false: a batch without evaluation (rows hold the refine time only)
 };
 
 // A metric column of the tables.
@@ -209,7 +225,10 @@ void add_gap_closed(std::vector<BenchmarkRow>& rows);
 [[nodiscard]] std::string benchmark_markdown(const BenchmarkResult& result);
 // The same as JSON text (NaN and ±inf written as null).
 [[nodiscard]] std::string benchmark_json(const BenchmarkResult& result);
-// Writes OUT/benchmark.md and OUT/benchmark.json atomically. Throws IoError.
+// The per-asset rows as CSV: asset, model, against, then one column per metric
+// (benchmark_metric_columns' keys; empty where there is no value).
+[[nodiscard]] std::string benchmark_csv(const BenchmarkResult& result);
+// Writes OUT/benchmark.md, OUT/benchmark.json and OUT/benchmark.csv atomically. Throws IoError.
 void write_benchmark_tables(const BenchmarkResult& result, const std::filesystem::path& out_dir);
 
 }  // namespace e3d

@@ -107,12 +107,17 @@ json result_json(const BenchmarkResult& r) {
   }
   j["failures"] = json::array();
   for (const BenchmarkFailure& f : r.failures) {
-    j["failures"].push_back(
-        {{"asset", f.asset}, {"model", f.model}, {"stage", f.stage}, {"message", f.message}});
+    j["failures"].push_back({{"asset", f.asset},
+                             {"model", f.model},
+                             {"stage", f.stage},
+                             {"message", f.message},
+                             {"view", f.view}});
   }
-  j["work"] = {{"degraded", r.work.degraded},   {"degrade_skipped", r.work.degrade_skipped},
-               {"refined", r.work.refined},     {"refine_skipped", r.work.refine_skipped},
-               {"evaluated", r.work.evaluated}, {"evaluate_skipped", r.work.evaluate_skipped}};
+  j["work"] = {{"objects_skipped", r.work.objects_skipped},  {"degraded", r.work.degraded},
+               {"degrade_skipped", r.work.degrade_skipped},  {"refined", r.work.refined},
+               {"refine_skipped", r.work.refine_skipped},    {"evaluated", r.work.evaluated},
+               {"evaluate_skipped", r.work.evaluate_skipped}};
+  j["evaluate"] = r.evaluate;
   j["warnings"] = r.warnings;
   j["not_run"] = r.not_run;
   j["seconds_total"] = r.seconds_total;
@@ -186,7 +191,7 @@ std::vector<BenchmarkAggregate> aggregate_rows(const std::vector<BenchmarkRow>& 
 
 std::string benchmark_markdown(const BenchmarkResult& r) {
   std::ostringstream md;
-  md << "# elevate3d benchmark\n\n";
+  md << (r.evaluate ? "# elevate3d benchmark\n\n" : "# elevate3d batch\n\n");
   md << r.assets.size() << " asset(s): ";
   for (std::size_t i = 0; i < r.assets.size(); ++i) md << (i ? ", " : "") << r.assets[i].name;
   md << ".\n\n";
@@ -223,17 +228,17 @@ std::string benchmark_markdown(const BenchmarkResult& r) {
   md << "\n## Work\n\n";
   char buf[256];
   std::snprintf(buf, sizeof buf,
-                "Degraded %d (skipped %d), refined %d (skipped %d), evaluated %d (skipped %d): "
-                "outputs that existed were reused.\n\n",
-                r.work.degraded, r.work.degrade_skipped, r.work.refined, r.work.refine_skipped,
-                r.work.evaluated, r.work.evaluate_skipped);
+                "Objects already done %d; degraded %d (skipped %d), refined %d (skipped %d), "
+                "evaluated %d (skipped %d): outputs that existed were reused.\n\n",
+                r.work.objects_skipped, r.work.degraded, r.work.degrade_skipped, r.work.refined,
+                r.work.refine_skipped, r.work.evaluated, r.work.evaluate_skipped);
   md << buf;
   std::snprintf(buf, sizeof buf,
                 "Total time of this run: %.1f s; refine time summed over the rows: %.1f s.\n",
                 r.seconds_total, r.seconds_refine);
   md << buf;
   if (!r.not_run.empty()) {
-    md << "\nNot refined (refining was off for this run), left out of the tables:";
+    md << "\nNot refined or not finished yet, left out of the tables:";
     for (const std::string& n : r.not_run) md << " " << n << ";";
     md << "\n";
   }
@@ -245,13 +250,41 @@ std::string benchmark_markdown(const BenchmarkResult& r) {
   if (r.failures.empty()) md << "None.\n";
   for (const BenchmarkFailure& f : r.failures) {
     md << "- " << f.asset << (f.model.empty() ? "" : " / " + f.model) << " (" << f.stage
-       << "): " << f.message << "\n";
+       << (f.view.empty() ? "" : ", " + f.view) << "): " << f.message << "\n";
   }
   return md.str();
 }
 
 std::string benchmark_json(const BenchmarkResult& result) {
   return result_json(result).dump(2) + "\n";
+}
+
+std::string benchmark_csv(const BenchmarkResult& r) {
+  // RFC 4180: fields with a comma, quote or line break are quoted, quotes doubled.
+  const auto field = [](const std::string& s) {
+    if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (const char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+  };
+  std::ostringstream csv;
+  csv << "asset,model,against";
+  for (const BenchmarkColumn& c : benchmark_metric_columns()) csv << "," << c.key;
+  csv << "\r\n";
+  for (const BenchmarkRow& row : r.rows) {
+    csv << field(row.asset) << "," << field(row.model) << "," << field(row.against);
+    for (const BenchmarkColumn& c : benchmark_metric_columns()) {
+      const double v = lookup(row.metrics, c.key);
+      csv << ",";
+      if (std::isfinite(v)) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%.9g", v);
+        csv << buf;
+      }
+    }
+    csv << "\r\n";
+  }
+  return csv.str();
 }
 
 }  // namespace e3d

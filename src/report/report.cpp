@@ -297,8 +297,18 @@ std::string folder_url(const std::string& name) {
   return out;
 }
 
+// The tables of a benchmark folder, or of a merged batch (`elevate3d batch --merge`, the same
+// format).
+fs::path tables_file(const fs::path& dir) {
+  return is_file(dir / "benchmark.json") ? dir / "benchmark.json" : dir / "batch.json";
+}
+
 void write_benchmark(ReportWriter& writer, const fs::path& dir, const ReportOptions& options) {
-  const json bench = read_json(dir / "benchmark.json");
+  const fs::path tables = tables_file(dir);
+  const json bench = read_json(tables);
+  // A batch without evaluation refined the objects themselves: the object is the degraded
+  // viewer's model, and there is no original.
+  const bool evaluated = !bench.contains("evaluate") || bench["evaluate"] != false;
   std::vector<std::string> variants;
   if (bench.contains("variants") && bench["variants"].is_array()) {
     for (const json& v : bench["variants"]) variants.push_back(recorded(v, "name"));
@@ -328,19 +338,25 @@ void write_benchmark(ReportWriter& writer, const fs::path& dir, const ReportOpti
                                     : " <a href=\"../" + folder_url(other) + "/index.html\">" +
                                           report::escape_html(other) + "</a>";
         }
-        in.degraded_label = "LQ (degraded)";
+        in.degraded_label = evaluated ? "LQ (degraded)" : "input";
         in.original_label = "HQ (original)";
         const fs::path models = fs::path("assets") / name / "models";
         in.degraded_script = models / "lq.js";
         in.original_script = models / "hq.js";
         in.refined_script = fs::path("assets") / name / v / "models" / "refined.js";
-        if (is_file(assets / name / "lq.glb")) {
+        if (!evaluated) {
+          in.degraded = model_ref({}, recorded(a, "path"), dir.parent_path(), tables.string(),
+                                  "the object's file");
+          in.original.missing = "a batch without --evaluate has no original to compare with";
+        } else if (is_file(assets / name / "lq.glb")) {
           in.degraded = {fs::absolute(assets / name / "lq.glb"), ""};
         } else {
           in.degraded.missing = "no lq.glb: the benchmark did not degrade this asset";
         }
-        in.original = model_ref({}, recorded(a, "path"), dir.parent_path(),
-                                (dir / "benchmark.json").string(), "the asset file");
+        if (evaluated) {
+          in.original = model_ref({}, recorded(a, "path"), dir.parent_path(), tables.string(),
+                                  "the asset file");
+        }
         const fs::path run = vdir / "run";
         in.run_dir = is_file(run / "run.json") ? run : fs::path();
         if (is_file(run / "refined.glb")) {
@@ -419,16 +435,19 @@ ReportSource detect_report_source(const fs::path& dir) {
                      "' is not a folder; give a refine run "
                      "directory, an eval folder or a benchmark folder");
   }
-  if (is_file(dir / "benchmark.json")) return ReportSource::kBenchmark;
+  if (is_file(dir / "benchmark.json") || is_file(dir / "batch.json")) {
+    return ReportSource::kBenchmark;
+  }
   if (is_file(dir / "run.json")) return ReportSource::kRefineRun;
   if (is_file(dir / "metrics.json")) {
     const json m = read_json(dir / "metrics.json");
     if (m.is_object() && m.contains("models") && m["models"].is_array()) return ReportSource::kEval;
   }
-  throw InputError("report: '" + dir.string() +
-                   "' is none of what report reads: a refine run "
-                   "directory (with run.json), an eval folder (metrics.json of `elevate3d eval`) "
-                   "or a benchmark folder (benchmark.json)");
+  throw InputError(
+      "report: '" + dir.string() +
+      "' is none of what report reads: a refine run "
+      "directory (with run.json), an eval folder (metrics.json of `elevate3d eval`) "
+      "or a benchmark folder (benchmark.json; batch.json of `elevate3d batch --merge`)");
 }
 
 ReportSummary write_report(const fs::path& dir, const fs::path& out, const ReportOptions& options) {

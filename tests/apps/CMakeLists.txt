@@ -36,3 +36,8 @@ e3d_add_test(test_unwrap_cli SOURCES unwrap_cli_test.cpp
   LIBS elevate3d_io elevate3d_render elevate3d_eval elevate3d_core)
 target_compile_definitions(test_unwrap_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_unwrap_cli elevate3d)
+# `elevate3d batch` end to end (issue 19): two concurrent shards over five objects (one broken)
+# and their merge, a killed shard's rerun against an uninterrupted run, a changed file.
+e3d_add_test(test_batch_cli SOURCES batch_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+target_compile_definitions(test_batch_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_batch_cli elevate3d)

@@ -1,5 +1,6 @@
 // `elevate3d benchmark` end to end (issue 7): a tiny run with a broken asset among good ones
-// (listed as failed, exit 1, tables written), its rerun (every step skipped), and the refusals.
+// (listed as failed, exit 1, tables written), its rerun (every asset skipped by its completion
+// record, issue 19), and the refusals.
 #include <unistd.h>
 
 #include <filesystem>
@@ -73,16 +74,24 @@ TEST_F(BenchmarkCli, BrokenAssetFailsAloneAndARerunSkipsTheRest) {
   ASSERT_TRUE(fs::exists(refined));
   const auto mtime = fs::last_write_time(refined);
 
+  // Each asset ran in a child process whose log is kept beside its outputs; the failure names
+  // the file.
+  EXPECT_NE(read_text(out / "assets" / "BoxTextured" / "log.txt").find("refining"),
+            std::string::npos);
+  EXPECT_NE(read_text(out / "assets" / "truncated" / "record.json").find("truncated.glb"),
+            std::string::npos);
+
   // Rerun without the broken asset: everything is skipped, exit 0.
   fs::remove(dir_ / "assets" / "truncated.glb");
   r = run_cli(cmd);
   EXPECT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("BoxTextured: degrade skipped"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("BoxTextured / texture-only: evaluate skipped"), std::string::npos) << r.out;
-  EXPECT_EQ(r.out.find("refining"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("BoxTextured: done, skipped"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("running"), std::string::npos) << r.out;  // no child process started
   EXPECT_EQ(fs::last_write_time(refined), mtime);
   const nlohmann::json j2 = nlohmann::json::parse(read_text(out / "benchmark.json"));
   EXPECT_EQ(j2["work"]["evaluate_skipped"].get<int>(), 2);
+  EXPECT_EQ(j2["work"]["objects_skipped"].get<int>(), 1);
+  EXPECT_TRUE(fs::exists(out / "benchmark.csv"));
   EXPECT_TRUE(j2["failures"].empty());
   EXPECT_EQ(j2["rows"], j["rows"]);  // same numbers, read back
 }

@@ -24,3 +24,8 @@ e3d_add_test(test_fidelity
 e3d_add_test(test_displacement_loop
   SOURCES displacement_loop_test.cpp
   LIBS elevate3d_pipeline elevate3d_eval elevate3d_io)
+# `elevate3d batch` as a library (issue 19): manifests, shards and their sources, the input
+# fingerprint, in-process shards with skip-done and redo-what-changed, the merge.
+e3d_add_test(test_batch
+  SOURCES batch_test.cpp
+  LIBS elevate3d_pipeline elevate3d_io)

@@ -370,18 +370,20 @@ TEST(Benchmark, TwoTinyAssetsThenARerunSkipsEverything) {
   EXPECT_EQ(j["summary"][1]["count"].get<int>(), 2);
   EXPECT_TRUE(j["failures"].empty());
 
-  // Rerun: nothing is redone and no per-asset file is rewritten.
+  // Rerun: nothing is redone and no per-asset file is rewritten: each asset's completion record
+  // (pipeline/batch.hpp) matches its input and settings.
   const auto before = mtimes(out / "assets");
   log.clear();
   const BenchmarkResult r2 = run_benchmark(assets, out, options, cb);
   EXPECT_TRUE(r2.failures.empty());
   EXPECT_EQ(r2.work.degraded + r2.work.refined + r2.work.evaluated, 0);
+  EXPECT_EQ(r2.work.objects_skipped, 2);
   EXPECT_EQ(r2.work.degrade_skipped, 2);
   EXPECT_EQ(r2.work.evaluate_skipped, 6);
   EXPECT_EQ(mtimes(out / "assets"), before);
   int skipped_lines = 0;
   for (const std::string& line : log) skipped_lines += line.find("skipped") != std::string::npos;
-  EXPECT_EQ(skipped_lines, 2 + 6);  // degrade ×2, evaluate ×6 (refines behind them not needed)
+  EXPECT_EQ(skipped_lines, 2);  // one per asset: "done, skipped"
   ASSERT_EQ(r2.rows.size(), r1.rows.size());
   for (std::size_t i = 0; i < r1.rows.size(); ++i) {
     EXPECT_EQ(r2.rows[i].model, r1.rows[i].model);
@@ -393,7 +395,9 @@ TEST(Benchmark, TwoTinyAssetsThenARerunSkipsEverything) {
   }
 
   // A variant whose refine was interrupted before refined.glb (and hence before its metrics) is
-  // redone and gives the same numbers; other evaluation settings redo only the evaluations.
+  // redone (its asset is not done: an output is missing; the other steps are kept by their
+  // fingerprints) and gives the same numbers; other evaluation settings redo only the
+  // evaluations.
   const fs::path tex = out / "assets" / "BoxTextured" / "texture-only";
   fs::remove(tex / "run" / "refined.glb");
   fs::remove(tex / "metrics.json");

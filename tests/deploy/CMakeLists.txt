@@ -1,3 +1,14 @@
+# The cluster recipes (deploy/slurm, deploy/kubernetes; issue 19): the manifests parsed and their
+# command lines run against `elevate3d batch`, the Slurm scripts with stand-ins for srun/sbatch.
+if(TARGET elevate3d)
+  find_package(yaml-cpp REQUIRED)
+  e3d_add_test(test_deploy_manifests SOURCES manifests_test.cpp
+    LIBS elevate3d_pipeline yaml-cpp nlohmann_json::nlohmann_json)
+  target_compile_definitions(test_deploy_manifests PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>"
+    E3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_deploy_manifests elevate3d)
+endif()
+
 # Tests of the GPU worker (deploy/flux-worker) with its stand-in models (issue 8).
 #
 # The worker needs a python3 that can import numpy (Debian: python3-numpy). A python3 earlier on

@@ -378,6 +378,16 @@ int ServeTransport::bind() {
     res.status = 500;
     res.set_content(oip::encode_error("internal error"), "application/json");
   });
+  // cpp-httplib (Debian's build: the value is compiled into its library) listens with a backlog
+  // of 5; a burst of more connections than that overflows the SYN queue, and the clients whose
+  // SYN was dropped wait for its retransmission, a full second (p99 of 1 s at 16 clients in
+  // bench/serve_load.cpp). The sockets it creates are noted here, and the listening one gets
+  // SOMAXCONN once bound (listen() again on a listening socket only changes its backlog).
+  std::vector<int> sockets;
+  s.set_socket_options([&sockets](socket_t sock) {
+    httplib::default_socket_options(sock);
+    sockets.push_back(sock);
+  });
   int port = o.port;
   if (port == 0) {
     port = s.bind_to_any_port(o.host);
@@ -386,6 +396,14 @@ int ServeTransport::bind() {
     throw IoError("serve: cannot bind " + o.host + ":" + std::to_string(port) +
                   " (in use? try --port 0 for a free one)");
   }
+  for (const int sock : sockets) {
+    int listening = 0;
+    socklen_t len = sizeof listening;
+    if (::getsockopt(sock, SOL_SOCKET, SO_ACCEPTCONN, &listening, &len) == 0 && listening != 0) {
+      (void)::listen(sock, SOMAXCONN);
+    }
+  }
+  s.set_socket_options(httplib::default_socket_options);
   return port;
 }
 

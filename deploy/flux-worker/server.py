@@ -510,6 +510,10 @@ class Handler(BaseHTTPRequestHandler):
 class Server(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
+    # socketserver's listen backlog is 5: a burst of more clients overflows the SYN queue and
+    # those clients wait a second for TCP's retransmission (seen as a 1 s p99 with elevate3d
+    # serve, which had the same backlog). Admission is the bounded queue's job, not the kernel's.
+    request_queue_size = 128
 
 
 def load_models(args):

@@ -53,3 +53,9 @@ target_link_libraries(bench_remote PRIVATE
 # (issue 18; the timings are of the command itself, see bench/RESULTS.md "unwrap").
 add_executable(bench_unwrap_meshes unwrap_meshes.cpp)
 target_link_libraries(bench_unwrap_meshes PRIVATE elevate3d_options elevate3d_io elevate3d_core)
+
+# `elevate3d serve` under load (issue 19): 1, 4 and 16 concurrent clients over loopback, latency
+# percentiles, throughput and the 503s the clients retried.
+add_executable(bench_serve_load serve_load.cpp)
+target_link_libraries(bench_serve_load PRIVATE
+  elevate3d_options elevate3d_serve elevate3d_remote Threads::Threads)

@@ -1,9 +1,9 @@
 // `elevate3d serve` under load (issue 19): the bounded queue answers 503 with Retry-After before
-// reading the body, the client honours Retry-After and then succeeds, a call that waits past the
-// request timeout gives up its place, an oversized request is answered 413 from its headers, and
-// health checks answer while every slot is taken. The model calls are held in the server's
-// on_call_start hook, so that "the queue is full" is a fact of the test, not of the machine's
-// speed.
+// reading the body, the client honours Retry-After and then succeeds (and the wait's formula,
+// RetryWait: Retry-After over backoff, jitter, cap), a call that waits past the request timeout
+// gives up its place, an oversized request is answered 413 from its headers, and health checks
+// answer while every slot is taken. The model calls are held in the server's on_call_start hook,
+// so that "the queue is full" is a fact of the test, not of the machine's speed.
 
 #include <gtest/gtest.h>
 
@@ -260,6 +260,30 @@ TEST_F(ServeLoad, AnOversizedRequestIsAnswered413FromItsHeaders) {
   }
   EXPECT_EQ(client.infer("normals", normals_request()).outputs.size(), 1u);
   EXPECT_EQ(server_->stats().too_large, 2);
+}
+
+TEST(RetryWait, RetryAfterFirstThenDoublingBackoffStretchedByJitterAndCapped) {
+  RemoteClientOptions o;
+  o.backoff_s = 0.5;
+  o.retry_jitter = 0.5;
+  o.max_retry_wait_s = 60;
+  // No Retry-After: 0.5, 1, 2, 4 s for retries 1..4, at the low end of the jitter (u = 0).
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, -1.0, 0.0), 0.5);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 2, -1.0, 0.0), 1.0);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 4, -1.0, 0.0), 4.0);
+  // The server's Retry-After replaces the backoff, whatever the retry's number.
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 4, 3.0, 0.0), 3.0);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, 0.0, 0.9), 0.0);  // "Retry-After: 0": at once
+  // Jitter stretches by 1 + 0.5 u: clients refused together spread over [3, 4.5) s.
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, 3.0, 0.5), 3.75);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 2, -1.0, 0.99), 1.0 * 1.495);
+  // The cap applies after the jitter, to a Retry-After too.
+  o.max_retry_wait_s = 3.5;
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, 3.0, 0.99), 3.5);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, 120.0, 0.0), 3.5);
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 10, -1.0, 0.0), 3.5);
+  o.retry_jitter = 0.0;
+  EXPECT_DOUBLE_EQ(retry_wait_seconds(o, 1, 2.0, 0.99), 2.0);
 }
 
 TEST(ServeOptions, BadQueueSettingsAreRefused) {

@@ -51,6 +51,14 @@ double unit_random() {
 
 }  // namespace
 
+double retry_wait_seconds(const RemoteClientOptions& options, int retry, double retry_after_s,
+                          double u) {
+  const double base = retry_after_s >= 0.0
+                          ? retry_after_s
+                          : options.backoff_s * std::pow(2.0, std::max(0, retry - 1));
+  return std::min(options.max_retry_wait_s, base * (1.0 + options.retry_jitter * u));
+}
+
 OipClient::OipClient(RemoteClientOptions options) : options_(std::move(options)) {
   std::string e = options_.endpoint;
   const bool http = e.rfind("http://", 0) == 0;
@@ -85,15 +93,11 @@ std::string OipClient::where(const std::string& model) const {
 OipClient::Reply OipClient::send(const std::string& method, const std::string& path,
                                  const std::string& model, const oip::WireMessage* body) const {
   std::string last_error;
-  double backoff = options_.backoff_s;
   double retry_after = -1.0;  // the last answer's Retry-After; negative: none
   for (int attempt = 0; attempt <= options_.retries; ++attempt) {
     if (attempt > 0) {
-      const double base = retry_after >= 0.0 ? retry_after : backoff;
-      const double wait =
-          std::min(options_.max_retry_wait_s, base * (1.0 + options_.retry_jitter * unit_random()));
+      const double wait = retry_wait_seconds(options_, attempt, retry_after, unit_random());
       std::this_thread::sleep_for(std::chrono::duration<double>(wait));
-      backoff *= 2.0;
       retry_after = -1.0;
     }
     httplib::Client cli(scheme_host_port_);

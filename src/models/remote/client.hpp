@@ -52,6 +52,13 @@ struct RemoteClientOptions {
   bool binary = true;            // binary tensor extension for inputs and outputs (else JSON)
 };
 
+// The wait before retry `retry` (1, 2, ...) of a call: the server's Retry-After in seconds when
+// its last answer had one (retry_after_s ≥ 0), else backoff_s × 2^(retry − 1); stretched by
+// (1 + retry_jitter × u) and capped at max_retry_wait_s. `u` is a uniform number in [0, 1) (the
+// client draws one per wait; a test passes its own).
+[[nodiscard]] double retry_wait_seconds(const RemoteClientOptions& options, int retry,
+                                        double retry_after_s, double u);
+
 class OipClient {
  public:
   // Throws InputError for an endpoint that is not http[s]://host[:port][/prefix].

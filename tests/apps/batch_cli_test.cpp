@@ -2,8 +2,9 @@
 // run at the same time over one output folder (four good objects and a broken file: every good
 // object done exactly once, the broken one recorded with its error, one merged table); a shard
 // killed in the middle of an object and rerun (the finished objects skipped, every output the
-// same bytes as an uninterrupted run); a changed file redoes that object alone. Tiny settings
-// (64 px, one view, the built-in backend): seconds per object.
+// same bytes as an uninterrupted run); a changed file redoes that object alone; an object past
+// --timeout-per-object is stopped and recorded. Tiny settings (64 px, one view, the built-in
+// backend): seconds per object.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -230,6 +231,33 @@ TEST_F(BatchCli, AKilledShardResumesToTheSameOutputsAndAChangedFileRedoesItsObje
   EXPECT_EQ(mtime("c"), c0);
   EXPECT_EQ(read_json(out / "assets" / "b" / "record.json")["input_hash"],
             read_json(out / "shards" / "0-of-1.json")["objects"][1]["input_hash"]);
+}
+
+TEST_F(BatchCli, AnObjectPastItsTimeLimitIsStoppedAndRecordedAndTheOthersFinish) {
+  // "slow" asks for 512-px views (tens of seconds each even on an idle machine) through its
+  // manifest line; the small one takes a few seconds. The limit stops the first alone.
+  write_objects({"small", "slow"});
+  write_text(
+      dir_ / "in" / "list.txt",
+      "small.glb\nslow.glb run.resolution=512 run.max_views=8 views.scoring_resolution=128\n");
+  const fs::path out = dir_ / "out";
+  const auto r = run_cli("batch " + quoted(dir_ / "in" / "list.txt") + " -o " + quoted(out) +
+                         kTiny + " --timeout-per-object 15");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_EQ(read_json(out / "assets" / "small" / "record.json")["status"], "ok") << r.out;
+  const json slow = read_json(out / "assets" / "slow" / "record.json");
+  EXPECT_EQ(slow["status"], "failed");
+  ASSERT_EQ(slow["failures"].size(), 1u) << slow.dump(2);
+  const json& f = slow["failures"][0];
+  EXPECT_EQ(f["stage"], "timeout");
+  EXPECT_EQ(f["model"], "full");
+  const std::string message = f["message"];
+  EXPECT_NE(message.find("exceeded the time limit of 15 s per object during refine"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(f["view"].get<std::string>().find("view 1"), std::string::npos) << f.dump();
+  EXPECT_FALSE(fs::exists(out / "assets" / "slow" / "full" / "run" / "refined.glb"));
+  EXPECT_NE(r.out.find("slow / full: timeout FAILED at view 1"), std::string::npos) << r.out;
 }
 
 }  // namespace

@@ -1,20 +1,31 @@
 #pragma once
 // The refinement loop (DESIGN.md section 1; paper section 4, supplementary A.3): view by view,
-// render → refinement mask → HFS-SDEdit on the two-view grid → cut-out → (significant and minor
-// views) detail normals → L0-smoothed base normals → UDN blend → regularized BiNI with the
-// rendered depth prior and the λ2 "kept" mask → reliability filter → patch → fusion by Poisson →
-// projection texture updated with the refined image → next view; then export (decimate, atlas,
-// bake, pad) in the input's original frame. Every stage is a library function; this file only
+// render → refinement mask → HFS-SDEdit on the two-view grid, with the view's depth control, by
+// the run's Backend (backends/backend.hpp: built once, used by every view) → cut-out →
+// (significant and minor views) detail normals from the backend → L0-smoothed base normals →
+// UDN blend → fusion → projection texture updated with the refined image → next view; then
+// export in the input's original frame. Every stage is a library function; this file only
 // sequences them and writes the run directory (DESIGN.md section 9).
+//
+// Fusion (fusion.method). displacement, the default (geometry/displacement.hpp): the difference
+// between the blend and the same pipeline on the render's own normals is integrated into a depth
+// change on the region the view may change, and only those vertices move (faces subdivided where
+// the change has detail); a view whose models return the render's normals changes nothing, bit
+// for bit, and the mesh keeps the input's UVs, so the export re-bakes the input's own textures
+// (export.keep_uvs). poisson, the paper's: regularized BiNI with the rendered depth prior and the
+// λ2 "kept" mask → reliability filter → patch → screened Poisson of the whole mesh; its meshes
+// have no UVs, so the export decimates, builds an atlas and bakes at 4096².
 //
 // Deviations, stated where they are made in refine.cpp: the first refined view has no reference
 // half (the paper puts the next planned view's coarse render there and refines the whole grid);
 // the projection texture starts with the coarse renders of the main schedule (unrefined, weight
-// 1e−8), so that every surface the main views see has a colour after the first fusion.
+// 1e−8), so that every surface the main views see has a colour after the first fusion; a mesh
+// that keeps its UVs is rendered with the refined views' projection over its own texture.
 //
 // Reproducibility: a run is a function of the input, the config and the seed (byte-identical run
-// directories and models, timings aside), which resuming relies on; for that the Poisson fusion
-// runs on one thread (multi-threaded PoissonRecon sums in a scheduling-dependent order).
+// directories and models, timings aside), whatever run.threads is, which resuming relies on; for
+// that the Poisson fusion runs on one thread (multi-threaded PoissonRecon sums in a
+// scheduling-dependent order) and the displacement fusion reduces in fixed blocks.
 
 #include <filesystem>
 #include <functional>

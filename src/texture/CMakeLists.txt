@@ -4,6 +4,7 @@ add_library(elevate3d_texture STATIC
   atlas.cpp
   atlas_charts.cpp
   pack.cpp
+  pack_free_space.cpp
   bake.cpp
   export.cpp
   mesh_color.cpp

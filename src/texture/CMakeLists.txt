@@ -5,7 +5,10 @@ add_library(elevate3d_texture STATIC
   atlas_charts.cpp
   pack.cpp
   pack_free_space.cpp
+  pack_free_space.cpp
   bake.cpp
+  bake_raster.cpp
+  bake_fill.cpp
   export.cpp
   mesh_color.cpp
   unwrap.cpp

@@ -3,8 +3,9 @@ add_library(elevate3d_texture STATIC
   projection_texture.cpp
   atlas.cpp
   atlas_charts.cpp
+  atlas_segment.cpp
+  atlas_lscm.cpp
   pack.cpp
-  pack_free_space.cpp
   pack_free_space.cpp
   bake.cpp
   bake_raster.cpp

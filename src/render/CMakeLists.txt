@@ -8,6 +8,8 @@ endif()
 
 add_library(elevate3d_render STATIC
   gbuffer.cpp
+  gbuffer_scene.cpp
+  gbuffer_trace.cpp
   texture_sample.cpp
   depth_control.cpp
 )

@@ -24,6 +24,7 @@ target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)
 # face-id rasters through elevate3d_render.
 target_sources(elevate3d_geometry PRIVATE
   fusion.cpp
+  fusion_cleanup.cpp
 )
 target_link_libraries(elevate3d_geometry PRIVATE elevate3d_render)
 # Fusion by residual displacement (DESIGN.md section 6, the default fusion): change region and

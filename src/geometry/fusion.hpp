@@ -84,7 +84,7 @@ struct FusionStats {
 // vertex are merged into it (spatial hashing, in index order, so the result is deterministic);
 // faces that collapse are dropped; then the connected components (through shared vertices) with
 // less than min_component_fraction of the total area are dropped (by area, not by face count as
-// DESIGN.md's "< 1%" may be read: patches are far denser than the mesh they join, see fusion.cpp). Unused positions are
+// DESIGN.md's "< 1%" may be read: patches are far denser than the mesh they join, see fusion_cleanup.cpp). Unused positions are
 // removed; normals are kept, nothing else. `components_dropped` (optional) receives their number.
 // Throws InputError for negative fractions.
 [[nodiscard]] Mesh clean_mesh(const Mesh& mesh, double merge_distance_fraction,

@@ -6,6 +6,8 @@ target_link_libraries(elevate3d_views PUBLIC elevate3d_core)
 # morphology by OpenCV, candidates scored in parallel with OpenMP.
 target_sources(elevate3d_views PRIVATE
   planner.cpp
+  planner_checks.cpp
+  planner_maps.cpp
 )
 target_link_libraries(elevate3d_views
   PUBLIC elevate3d_render

@@ -1,23 +1,11 @@
 #include "core/mesh_stats.hpp"
 
 #include <algorithm>
-#include <numeric>
 #include <unordered_map>
 
+#include "core/union_find.hpp"
+
 namespace e3d {
-
-namespace {
-
-int find_root(std::vector<int>& parent, int i) {
-  while (parent[static_cast<std::size_t>(i)] != i) {
-    parent[static_cast<std::size_t>(i)] =
-        parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
-    i = parent[static_cast<std::size_t>(i)];
-  }
-  return i;
-}
-
-}  // namespace
 
 MeshStats compute_stats(const Mesh& mesh) {
   MeshStats s;
@@ -61,8 +49,7 @@ MeshStats compute_stats(const Mesh& mesh) {
   std::unordered_map<std::uint64_t, int> edge_use;
   edge_use.reserve(mesh.faces.size() * 3);
   std::vector<char> used(mesh.positions.size(), 0);
-  std::vector<int> parent(mesh.positions.size());
-  std::iota(parent.begin(), parent.end(), 0);
+  UnionFind sets(mesh.positions.size());
   for (const auto& t : mesh.faces) {
     for (int k = 0; k < 3; ++k) {
       used[static_cast<std::size_t>(t[k])] = 1;
@@ -72,9 +59,7 @@ MeshStats compute_stats(const Mesh& mesh) {
       const auto b = static_cast<std::uint32_t>(wb);
       const std::uint64_t key = (static_cast<std::uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
       ++edge_use[key];
-      const int ra = find_root(parent, wa);
-      const int rb = find_root(parent, wb);
-      if (ra != rb) parent[static_cast<std::size_t>(ra)] = rb;
+      sets.unite(wa, wb);
     }
   }
   for (const auto& [key, count] : edge_use) {
@@ -87,7 +72,7 @@ MeshStats compute_stats(const Mesh& mesh) {
       ++s.unreferenced_vertices;
       continue;
     }
-    const auto root = static_cast<std::size_t>(find_root(parent, weld[i]));
+    const auto root = static_cast<std::size_t>(sets.find(weld[i]));
     if (!is_root[root]) {
       is_root[root] = 1;
       ++s.connected_components;

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/error.hpp"
+#include "core/union_find.hpp"
 #include "geometry/fusion_detail.hpp"
 #include "render/gbuffer.hpp"
 
@@ -28,35 +29,11 @@ using fusion_detail::check_mesh;
 using fusion_detail::compact;
 using fusion_detail::island_mask;
 
-// Union-find with path halving; indices are vertex indices.
-class DisjointSets {
- public:
-  explicit DisjointSets(std::size_t n) : parent_(n) {
-    std::iota(parent_.begin(), parent_.end(), 0);
-  }
-  int find(int i) {
-    while (parent_[static_cast<std::size_t>(i)] != i) {
-      int& p = parent_[static_cast<std::size_t>(i)];
-      p = parent_[static_cast<std::size_t>(p)];
-      i = p;
-    }
-    return i;
-  }
-  void unite(int a, int b) {
-    a = find(a);
-    b = find(b);
-    if (a != b) parent_[static_cast<std::size_t>(std::max(a, b))] = std::min(a, b);
-  }
-
- private:
-  std::vector<int> parent_;
-};
-
 // Component root of every face (through shared vertex indices); with `live`, only the faces
 // flagged there connect vertices (the others get −1).
 std::vector<int> face_components(const std::vector<Eigen::Vector3i>& faces, std::size_t vertices,
                                  const std::vector<char>* live = nullptr) {
-  DisjointSets sets(vertices);
+  UnionFind sets(vertices);
   for (std::size_t f = 0; f < faces.size(); ++f) {
     if (live && !(*live)[f]) continue;
     sets.unite(faces[f][0], faces[f][1]);

@@ -12,6 +12,7 @@
 #include <queue>
 #include <utility>
 
+#include "core/union_find.hpp"
 #include "texture/atlas_charts_detail.hpp"
 
 namespace e3d::atlas_detail {
@@ -29,21 +30,12 @@ struct LocalChart {
   bool connected = false;
 };
 
-int find_root(std::vector<int>& parent, int x) {
-  while (parent[x] != x) {
-    parent[x] = parent[parent[x]];
-    x = parent[x];
-  }
-  return x;
-}
-
 LocalChart build_local_chart(const Context& ctx, std::vector<int> faces, int id) {
   LocalChart lc;
   lc.faces = std::move(faces);
   const int nf = static_cast<int>(lc.faces.size());
   for (int i = 0; i < nf; ++i) ctx.face_slot[lc.faces[i]] = i;
-  std::vector<int> parent(3 * nf);
-  std::iota(parent.begin(), parent.end(), 0);
+  UnionFind corners(static_cast<std::size_t>(3 * nf));  // glued corners: one set per vertex
   lc.local_nbr.assign(3 * nf, -1);
   int boundary = 0;
   for (int i = 0; i < nf; ++i) {
@@ -59,15 +51,15 @@ LocalChart build_local_chart(const Context& ctx, std::vector<int> faces, int id)
       // Edge k of f runs a → b; edge l of the neighbour runs b → a.
       const int a_here = 3 * i + k, b_here = 3 * i + (k + 1) % 3;
       const int b_there = 3 * j + l, a_there = 3 * j + (l + 1) % 3;
-      parent[find_root(parent, a_here)] = find_root(parent, a_there);
-      parent[find_root(parent, b_here)] = find_root(parent, b_there);
+      corners.unite(a_here, a_there);
+      corners.unite(b_here, b_there);
     }
   }
   std::vector<int> vertex_of_root(3 * nf, -1);
   lc.triangles.resize(nf);
   for (int i = 0; i < nf; ++i) {
     for (int k = 0; k < 3; ++k) {
-      const int root = find_root(parent, 3 * i + k);
+      const int root = corners.find(3 * i + k);
       if (vertex_of_root[root] < 0) {
         vertex_of_root[root] = static_cast<int>(lc.vertex_position.size());
         lc.vertex_position.push_back(ctx.mesh.faces[lc.faces[i]][k]);

@@ -8,6 +8,7 @@ add_library(elevate3d_core STATIC
   mesh.cpp
   mesh_check.cpp
   mesh_stats.cpp
+  weld.cpp
   primitives.cpp
   transform.cpp
 )

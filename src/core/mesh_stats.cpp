@@ -4,6 +4,7 @@
 #include <unordered_map>
 
 #include "core/union_find.hpp"
+#include "core/weld.hpp"
 
 namespace e3d {
 
@@ -30,22 +31,8 @@ MeshStats compute_stats(const Mesh& mesh) {
   }
 
   // Topology over welded positions: formats such as glTF split vertices at UV seams, which must
-  // not count as open edges. Positions are welded only when bit-identical.
-  std::vector<int> weld(mesh.positions.size());
-  {
-    struct Hash {
-      std::size_t operator()(const Eigen::Vector3f& p) const {
-        std::size_t h = 0;
-        for (int k = 0; k < 3; ++k) h = h * 0x9E3779B97F4A7C15ull + std::hash<float>{}(p[k]);
-        return h;
-      }
-    };
-    std::unordered_map<Eigen::Vector3f, int, Hash> first;
-    first.reserve(mesh.positions.size());
-    for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
-      weld[i] = first.emplace(mesh.positions[i], static_cast<int>(i)).first->second;
-    }
-  }
+  // not count as open edges. Positions are welded only when bit-identical (core/weld.hpp).
+  const std::vector<int> weld = weld_positions(mesh).id;
   std::unordered_map<std::uint64_t, int> edge_use;
   edge_use.reserve(mesh.faces.size() * 3);
   std::vector<char> used(mesh.positions.size(), 0);

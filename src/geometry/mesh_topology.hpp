@@ -1,8 +1,6 @@
 #pragma once
-// The welded topology of a Mesh: positions that are bitwise equal (with −0 = +0) are one vertex,
-// whatever their indices. Loaders of glTF duplicate positions along UV and normal seams (core/
-// mesh.hpp keeps separate index sets, but a glTF file has one index per vertex), so edges,
-// boundaries and manifoldness are judged on the welded vertices, and the displacement fusion
+// The welded topology of a Mesh (the weld itself is core/weld.hpp): edges, boundaries and
+// manifoldness are judged on the welded vertices, and the displacement fusion
 // (geometry/displacement.hpp) moves coincident positions together so that seams never crack.
 
 #include <cstdint>
@@ -10,16 +8,9 @@
 #include <vector>
 
 #include "core/mesh.hpp"
+#include "core/weld.hpp"  // Weld, weld_positions
 
 namespace e3d {
-
-struct Weld {
-  std::vector<int> id;  // P: the welded vertex of each position, numbered by first occurrence
-  int count = 0;        // number of welded vertices
-};
-
-// Welds mesh.positions by exact value. Deterministic (depends on the values and their order only).
-[[nodiscard]] Weld weld_positions(const Mesh& mesh);
 
 // Welded undirected edges by the number of faces that use them.
 struct EdgeCensus {

@@ -17,6 +17,7 @@
 #include <utility>
 
 #include "core/error.hpp"
+#include "core/weld.hpp"
 #include "texture/atlas_charts_detail.hpp"
 
 namespace e3d::atlas_detail {
@@ -29,31 +30,6 @@ double seconds_since(Clock::time_point start) {
 }
 // Lloyd-style regrowth rounds after the first greedy pass.
 constexpr int kLloydRounds = 2;
-
-// Welded vertex id per position: positions with bit-identical coordinates (−0 folded onto +0)
-// share one id. Sorting instead of hashing keeps it deterministic and fast at 1M vertices.
-std::vector<int> weld_positions(const std::vector<Eigen::Vector3f>& positions) {
-  const std::size_t n = positions.size();
-  std::vector<std::array<std::uint32_t, 3>> keys(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    for (int c = 0; c < 3; ++c) {
-      float x = positions[i][c];
-      if (x == 0.0f) x = 0.0f;
-      std::memcpy(&keys[i][c], &x, sizeof(x));
-    }
-  }
-  std::vector<int> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(),
-            [&](int a, int b) { return keys[a] != keys[b] ? keys[a] < keys[b] : a < b; });
-  std::vector<int> welded(n, -1);
-  int id = -1;
-  for (std::size_t k = 0; k < n; ++k) {
-    if (k == 0 || keys[order[k]] != keys[order[k - 1]]) ++id;
-    welded[order[k]] = id;
-  }
-  return welded;
-}
 
 }  // namespace
 
@@ -114,7 +90,7 @@ void validate_atlas_input(const Mesh& mesh, const AtlasOptions& options) {
 ChartedMesh chart_and_parameterize(const Mesh& mesh, const AtlasOptions& options) {
   ChartedMesh result;
   const auto t_charts = Clock::now();
-  result.welded = weld_positions(mesh.positions);
+  result.welded = weld_positions(mesh).id;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   const FaceGeometry geometry = face_geometry(mesh, result.welded, threads);
   const std::vector<int> nbr = face_adjacency(geometry);

@@ -191,6 +191,10 @@ void fill_from_faces(const Mesh& mesh, const BakeTarget& target, RasterResult& r
   // Face adjacency through shared edges, within the target's faces. Vertices are welded by their
   // coordinates first: glTF files split positions along UV seams, which are exactly where one
   // chart has to reach the next.
+  // Not core/weld.hpp's weld on purpose: the partition is the same (equal coordinates, −0 = +0),
+  // but the BFS below breaks ties between equally near seen faces by adjacency order, which
+  // follows these ids (ranks in coordinate order); first-occurrence ids would change which face
+  // wins a tie, and so baked texels.
   std::vector<int> order(mesh.positions.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
   const auto less = [&](int a, int b) {

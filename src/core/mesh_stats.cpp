@@ -1,23 +1,12 @@
 #include "core/mesh_stats.hpp"
 
 #include <algorithm>
-#include <numeric>
 #include <unordered_map>
 
+#include "core/union_find.hpp"
+#include "core/weld.hpp"
+
 namespace e3d {
-
-namespace {
-
-int find_root(std::vector<int>& parent, int i) {
-  while (parent[static_cast<std::size_t>(i)] != i) {
-    parent[static_cast<std::size_t>(i)] =
-        parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(i)])];
-    i = parent[static_cast<std::size_t>(i)];
-  }
-  return i;
-}
-
-}  // namespace
 
 MeshStats compute_stats(const Mesh& mesh) {
   MeshStats s;
@@ -42,27 +31,12 @@ MeshStats compute_stats(const Mesh& mesh) {
   }
 
   // Topology over welded positions: formats such as glTF split vertices at UV seams, which must
-  // not count as open edges. Positions are welded only when bit-identical.
-  std::vector<int> weld(mesh.positions.size());
-  {
-    struct Hash {
-      std::size_t operator()(const Eigen::Vector3f& p) const {
-        std::size_t h = 0;
-        for (int k = 0; k < 3; ++k) h = h * 0x9E3779B97F4A7C15ull + std::hash<float>{}(p[k]);
-        return h;
-      }
-    };
-    std::unordered_map<Eigen::Vector3f, int, Hash> first;
-    first.reserve(mesh.positions.size());
-    for (std::size_t i = 0; i < mesh.positions.size(); ++i) {
-      weld[i] = first.emplace(mesh.positions[i], static_cast<int>(i)).first->second;
-    }
-  }
+  // not count as open edges. Positions are welded only when bit-identical (core/weld.hpp).
+  const std::vector<int> weld = weld_positions(mesh).id;
   std::unordered_map<std::uint64_t, int> edge_use;
   edge_use.reserve(mesh.faces.size() * 3);
   std::vector<char> used(mesh.positions.size(), 0);
-  std::vector<int> parent(mesh.positions.size());
-  std::iota(parent.begin(), parent.end(), 0);
+  UnionFind sets(mesh.positions.size());
   for (const auto& t : mesh.faces) {
     for (int k = 0; k < 3; ++k) {
       used[static_cast<std::size_t>(t[k])] = 1;
@@ -72,9 +46,7 @@ MeshStats compute_stats(const Mesh& mesh) {
       const auto b = static_cast<std::uint32_t>(wb);
       const std::uint64_t key = (static_cast<std::uint64_t>(std::min(a, b)) << 32) | std::max(a, b);
       ++edge_use[key];
-      const int ra = find_root(parent, wa);
-      const int rb = find_root(parent, wb);
-      if (ra != rb) parent[static_cast<std::size_t>(ra)] = rb;
+      sets.unite(wa, wb);
     }
   }
   for (const auto& [key, count] : edge_use) {
@@ -87,7 +59,7 @@ MeshStats compute_stats(const Mesh& mesh) {
       ++s.unreferenced_vertices;
       continue;
     }
-    const auto root = static_cast<std::size_t>(find_root(parent, weld[i]));
+    const auto root = static_cast<std::size_t>(sets.find(weld[i]));
     if (!is_root[root]) {
       is_root[root] = 1;
       ++s.connected_components;

@@ -1,6 +1,8 @@
 add_library(elevate3d_io STATIC
   mesh_io.cpp
   gltf_read.cpp
+  gltf_accessors.cpp
+  gltf_scene.cpp
   gltf_write.cpp
   obj_io.cpp
   ply_read.cpp

@@ -3,6 +3,7 @@ add_library(elevate3d_core STATIC
   camera.cpp
   contact_sheet.cpp
   image.cpp
+  image_header.cpp
   image_io.cpp
   mesh.cpp
   mesh_check.cpp

@@ -11,6 +11,7 @@
 
 #include "core/atomic_write.hpp"
 #include "core/error.hpp"
+#include "core/image_header.hpp"
 
 namespace e3d {
 
@@ -95,6 +96,15 @@ Image read_image(const fs::path& path) {
 Image decode_image(std::span<const std::uint8_t> bytes, const std::string& what) {
   configure_opencv_codecs();
   if (bytes.empty()) throw InputError(what + ": image data is empty");
+  // OpenCV checks its own limit too, but only for the decoders that report a size first.
+  if (const auto h = read_image_header(bytes);
+      h && static_cast<std::size_t>(h->width) * static_cast<std::size_t>(h->height) >
+               Image::kMaxPixels) {
+    throw InputError(what + ": the " + h->format + " header declares " + std::to_string(h->width) +
+                     "x" + std::to_string(h->height) + " pixels, more than the " +
+                     std::to_string(Image::kMaxPixels) +
+                     " an image may have; the file is corrupt or hostile");
+  }
   cv::Mat decoded;
   try {
     const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,

@@ -19,7 +19,9 @@ enum class BitDepth { k8, k16, kFloat };
 Image read_image(const std::filesystem::path& path);
 
 // Decodes an encoded image held in memory (e.g. a PNG embedded in a GLB). `what` names the
-// source in error messages. Same conventions and errors as read_image.
+// source in error messages. Same conventions and errors as read_image; a header that
+// read_image_header() understands (core/image_header.hpp) is checked against Image::kMaxPixels
+// before anything is decoded.
 Image decode_image(std::span<const std::uint8_t> bytes, const std::string& what);
 
 // Writes `image` with the format chosen by the extension (.png, .jpg/.jpeg, .exr). PNG takes

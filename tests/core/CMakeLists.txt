@@ -1,3 +1,3 @@
 e3d_add_test(test_core
-  SOURCES camera_test.cpp image_test.cpp mesh_test.cpp
-  LIBS elevate3d_core opencv_core)
+  SOURCES camera_test.cpp image_test.cpp image_header_test.cpp mesh_test.cpp
+  LIBS elevate3d_core opencv_core opencv_imgcodecs)

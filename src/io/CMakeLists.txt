@@ -3,6 +3,7 @@ add_library(elevate3d_io STATIC
   gltf_read.cpp
   gltf_accessors.cpp
   gltf_scene.cpp
+  model_folder.cpp
   gltf_write.cpp
   obj_io.cpp
   ply_read.cpp

@@ -186,15 +186,16 @@ std::vector<float> GltfAccessors::read_floats(int index, std::initializer_list<i
   const int nc = component_count(a.type);
   const int cs = component_size(a.componentType);
   const bool normalized = force_normalized || a.normalized;
-  if (a.count > io_detail::kMaxVertices * 3) {
-    fail(name + " claims " + std::to_string(a.count) + " elements, more than this reader accepts");
+  if (a.count > max_elements_) {
+    throw over_limit(source_, name + " claims " + std::to_string(a.count) + " elements",
+                     max_elements_, "three per face: max_faces, --max-faces");
   }
   const std::size_t elem = static_cast<std::size_t>(nc) * static_cast<std::size_t>(cs);
   // Bounds first, allocation after: a count the buffer cannot hold never reaches the allocator.
   std::optional<ElementView> v;
   if (a.bufferView >= 0) {
     v = view(a.bufferView, a.byteOffset, a.count, elem, true, name);
-  } else if (!a.sparse.isSparse && a.count > io_detail::kMaxVertices) {
+  } else if (!a.sparse.isSparse && a.count > max_elements_ / 3) {
     fail(name + " has no data and claims " + std::to_string(a.count) + " elements");
   }
   std::vector<float> out(a.count * static_cast<std::size_t>(nc), 0.0f);

@@ -23,8 +23,9 @@ struct ElementView {
 
 class GltfAccessors {
  public:
-  GltfAccessors(const tinygltf::Model& model, std::string source)
-      : model_(model), source_(std::move(source)) {}
+  // `max_elements`: the most elements an accessor may claim (ReadLimits: three per face).
+  GltfAccessors(const tinygltf::Model& model, std::string source, std::size_t max_elements)
+      : model_(model), source_(std::move(source)), max_elements_(max_elements) {}
 
   // `count` elements of `element_size` bytes from `byte_offset` into bufferView `buffer_view`
   // (its byteStride when `allow_stride`), all inside the view and its buffer.
@@ -45,6 +46,7 @@ class GltfAccessors {
 
   const tinygltf::Model& model_;
   std::string source_;
+  std::size_t max_elements_;
 };
 
 }  // namespace e3d::io_detail

@@ -24,11 +24,6 @@ namespace e3d::io_detail {
 
 namespace {
 
-// Extensions that change how buffers or images must be decoded; without them the data is garbage.
-constexpr std::array<const char*, 4> kUnsupportedRequired = {
-    "KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression",
-    "KHR_texture_basisu"};
-
 struct Prim {
   int mesh = 0;
   int index = 0;
@@ -42,11 +37,12 @@ struct MaterialInfo {
 class GltfReader {
  public:
   GltfReader(const tinygltf::Model& model, const ImageStash& stash, std::string source,
-             ReadReport* report)
+             const ReadLimits& limits, ReadReport* report)
       : model_(model),
-        accessors_(model, source),
+        accessors_(model, source, max_vertices(limits)),
         stash_(stash),
         source_(std::move(source)),
+        limits_(limits),
         report_(report) {}
 
   Mesh read();
@@ -68,6 +64,7 @@ class GltfReader {
   GltfAccessors accessors_;
   const ImageStash& stash_;
   std::string source_;
+  const ReadLimits& limits_;
   ReadReport* report_;
 
   Mesh mesh_;
@@ -174,7 +171,7 @@ std::shared_ptr<const Image> GltfReader::texture_image(int texture_index,
     images_[source] = nullptr;
     return nullptr;
   }
-  auto decoded = make_texture(decode_image(bytes, what));
+  auto decoded = decode_texture(bytes, what, limits_);
   images_[source] = decoded;
   return decoded;
 }
@@ -318,10 +315,17 @@ void GltfReader::add_primitive(const Prim& p, const Eigen::Matrix4d& world) {
     for (std::size_t k = 0; k + 2 < n; ++k)
       tris.push_back({corners[k + 1], corners[k + 2], corners[0]});
   }
-  if (mesh_.faces.size() + tris.size() > kMaxTriangles ||
-      mesh_.positions.size() + nv > kMaxVertices) {
-    fail("the scene has more than " + std::to_string(kMaxTriangles) +
-         " triangles or vertices once its nodes are instanced; this reader refuses it");
+  if (mesh_.faces.size() + tris.size() > limits_.max_faces) {
+    throw over_limit(source_,
+                     "the scene has at least " + std::to_string(mesh_.faces.size() + tris.size()) +
+                         " triangles once its nodes are instanced",
+                     limits_.max_faces, "max_faces, --max-faces");
+  }
+  if (mesh_.positions.size() + nv > max_vertices(limits_)) {
+    throw over_limit(source_,
+                     "the scene has at least " + std::to_string(mesh_.positions.size() + nv) +
+                         " vertices once its nodes are instanced",
+                     max_vertices(limits_), "three per face: max_faces, --max-faces");
   }
 
   // Optional attributes.
@@ -500,15 +504,6 @@ void GltfReader::traverse(const std::vector<int>& roots) {
 }
 
 Mesh GltfReader::read() {
-  for (const std::string& ext : model_.extensionsRequired) {
-    for (const char* unsupported : kUnsupportedRequired) {
-      if (ext == unsupported) {
-        fail("the file requires the glTF extension " + ext +
-             ", which this reader does not support; decompress it first (for example with "
-             "`gltf-transform copy` or `gltfpack -noq`)");
-      }
-    }
-  }
   convert_materials();
 
   std::vector<int> roots;
@@ -584,8 +579,8 @@ Mesh GltfReader::read() {
 }  // namespace
 
 Mesh gltf_scene_to_mesh(const tinygltf::Model& model, const ImageStash& stash,
-                        const std::string& source, ReadReport* report) {
-  return GltfReader(model, stash, source, report).read();
+                        const std::string& source, const ReadLimits& limits, ReadReport* report) {
+  return GltfReader(model, stash, source, limits, report).read();
 }
 
 }  // namespace e3d::io_detail

@@ -22,8 +22,10 @@ struct ImageStash {
 };
 
 // The mesh of the default scene (or scene 0, or all root nodes) of `model`, before
-// sanitize_mesh(). Throws InputError naming `source`; warnings go to `report`.
+// sanitize_mesh(). Throws InputError naming `source` (also for sizes over `limits`); warnings go
+// to `report`.
 [[nodiscard]] Mesh gltf_scene_to_mesh(const tinygltf::Model& model, const ImageStash& stash,
-                                      const std::string& source, ReadReport* report);
+                                      const std::string& source, const ReadLimits& limits,
+                                      ReadReport* report);
 
 }  // namespace e3d::io_detail

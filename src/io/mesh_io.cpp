@@ -4,11 +4,15 @@
 #include <cctype>
 #include <charconv>
 #include <fstream>
+#include <limits>
+#include <optional>
 #include <system_error>
 
 #include <spdlog/spdlog.h>
 
 #include "core/error.hpp"
+#include "core/image_header.hpp"
+#include "core/image_io.hpp"
 #include "core/mesh_check.hpp"
 #include "io/io_common.hpp"
 
@@ -25,6 +29,17 @@ std::string lower_extension(const fs::path& path) {
   return ext;
 }
 
+std::size_t max_vertices(const ReadLimits& limits) {
+  constexpr std::size_t kMax = std::numeric_limits<std::size_t>::max() / 3;
+  return limits.max_faces > kMax ? std::numeric_limits<std::size_t>::max() : 3 * limits.max_faces;
+}
+
+InputError over_limit(const std::string& source, const std::string& what, std::size_t limit,
+                      const std::string& option) {
+  return InputError(source + ": " + what + ", more than the limit of " + std::to_string(limit) +
+                    " (" + option + " raises it)");
+}
+
 std::vector<std::uint8_t> read_file_bytes(const fs::path& path, std::size_t max_bytes) {
   std::error_code ec;
   if (!fs::exists(path, ec)) {
@@ -33,14 +48,18 @@ std::vector<std::uint8_t> read_file_bytes(const fs::path& path, std::size_t max_
   if (fs::is_directory(path, ec)) {
     throw IoError("cannot open '" + path.string() + "': it is a directory");
   }
+  // A FIFO or a device (/dev/zero) has no size to check and may never end.
+  if (!fs::is_regular_file(path, ec)) {
+    throw IoError("cannot read '" + path.string() + "': not a regular file");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw IoError("cannot open '" + path.string() + "': permission denied or unreadable");
   in.seekg(0, std::ios::end);
   const std::streamoff size = in.tellg();
   if (size < 0) throw IoError("cannot read '" + path.string() + "'");
   if (static_cast<std::uintmax_t>(size) > max_bytes) {
-    throw InputError(path.string() + ": the file is " + std::to_string(size) +
-                     " bytes, more than the " + std::to_string(max_bytes) + " this reader accepts");
+    throw over_limit(path.string(), "the file has " + std::to_string(size) + " bytes", max_bytes,
+                     "the read option max_file_bytes");
   }
   std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
   in.seekg(0, std::ios::beg);
@@ -62,9 +81,33 @@ void finish_mesh(Mesh& mesh, const fs::path& path, ReadReport* report) {
   }
 }
 
-std::shared_ptr<const Image> make_texture(Image image) {
+std::shared_ptr<const Image> decode_texture(std::span<const std::uint8_t> bytes,
+                                            const std::string& what, const ReadLimits& limits) {
+  const std::optional<ImageHeader> header = read_image_header(bytes);
+  if (!header) {
+    throw InputError(what +
+                     ": not a PNG, JPEG, WebP or BMP image (the formats textures are read "
+                     "in), or its header is damaged; convert the texture to PNG");
+  }
+  const std::size_t limit = std::min(limits.max_texture_pixels, Image::kMaxPixels);
+  const std::size_t pixels =
+      static_cast<std::size_t>(header->width) * static_cast<std::size_t>(header->height);
+  if (pixels > limit) {
+    throw over_limit(what,
+                     "the " + header->format + " header declares " + std::to_string(header->width) +
+                         "x" + std::to_string(header->height) + " = " + std::to_string(pixels) +
+                         " pixels",
+                     limit, "max_texture_pixels, --max-texture-pixels");
+  }
+  Image image = decode_image(bytes, what);
   if (image.channels() == 1) image = convert_channels(image, 3);
   return std::make_shared<const Image>(std::move(image));
+}
+
+std::shared_ptr<const Image> read_texture(const fs::path& path, const std::string& what,
+                                          const ReadLimits& limits) {
+  const std::vector<std::uint8_t> bytes = read_file_bytes(path, limits.max_file_bytes);
+  return decode_texture(bytes, what, limits);
 }
 
 void check_writable(const Mesh& mesh, const fs::path& target) {
@@ -108,11 +151,11 @@ void append_float(std::string& out, float value) {
 
 }  // namespace io_detail
 
-Mesh read_mesh(const fs::path& path, ReadReport* report) {
+Mesh read_mesh(const fs::path& path, ReadReport* report, const ReadOptions& options) {
   const std::string ext = io_detail::lower_extension(path);
-  if (ext == ".gltf" || ext == ".glb") return read_gltf(path, report);
-  if (ext == ".obj") return read_obj(path, report);
-  if (ext == ".ply") return read_ply(path, report);
+  if (ext == ".gltf" || ext == ".glb") return read_gltf(path, report, options);
+  if (ext == ".obj") return read_obj(path, report, options);
+  if (ext == ".ply") return read_ply(path, report, options);
   throw InputError("cannot read '" + path.string() + "': unknown mesh extension '" + ext +
                    "' (supported: " + supported_mesh_extensions() + ")");
 }

@@ -34,9 +34,10 @@
 //                 texture_u/texture_v) or per corner (face list `texcoord`), the texture named by
 //                 `comment TextureFile`. PLY's v is upward, like OBJ's, and flipped on read.
 // Every reader throws IoError when the file cannot be opened and InputError (naming the file and
-// the problem) for malformed, truncated, hostile (counts larger than the file can hold, more than
-// 2^25 triangles once instanced) or unsupported content, including a texture that exists but is
-// not an image. Warnings go to spdlog and, when given, to the ReadReport.
+// the problem) for malformed, truncated, hostile (counts larger than the file can hold, sizes over
+// the ReadLimits below) or unsupported content, including a texture that exists but is not an
+// image (textures are read as PNG, JPEG, WebP or BMP), and for a reference that leaves the
+// model's folder (ReadOptions below). Warnings go to spdlog and, when given, to the ReadReport.
 //
 // Writers write to temporary names and rename at the end (no half-written outputs); all throw
 // InputError for a mesh without faces or with out-of-range indices, IoError when the directory
@@ -60,6 +61,7 @@
 // colours, materials (names, factors, wrap modes where the format has them) and texels (up to
 // 8-bit quantization of textures that were not 8-bit).
 
+#include <cstddef>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -73,11 +75,54 @@ struct ReadReport {
   std::vector<std::string> warnings;
 };
 
+// What a reader accepts before it allocates: each limit is checked against what the file
+// declares (header counts, accessor counts, buffer byteLength, image headers), so that a file
+// that lies about its size is refused before memory is taken for it. A refusal is an InputError
+// naming the file, the declared size, the limit and the option that raises it (the command-line
+// flag where the tool has one: --max-faces, --max-texture-pixels).
+struct ReadLimits {
+  // Bytes of any one file a reader loads: the model, a glTF buffer, an MTL, a texture. 8 GiB.
+  // (glTF files themselves are also limited to 4 GiB by the format's 32-bit lengths.)
+  std::size_t max_file_bytes = std::size_t{8} << 30;
+  // Triangles after triangulation and glTF node instancing (--max-faces); vertices (positions,
+  // and for glTF the elements of any one accessor) are limited to three per face. 2^25 = 33.5M.
+  std::size_t max_faces = std::size_t{1} << 25;
+  // Width × height of one texture, from its header, before decoding (--max-texture-pixels).
+  // 8192² = 67M: such a texture takes 1 GiB as a float RGBA Image. At most Image::kMaxPixels
+  // (16384², a limit of the Image type).
+  std::size_t max_texture_pixels = std::size_t{8192} * 8192;
+};
+
+// How a model's external references are resolved, and the limits above.
+//
+// Confinement (the default, allow_external_files = false): every file a model refers to (glTF
+// buffer and image `uri`s, OBJ `mtllib`, the MTL's `map_Kd`, PLY `comment TextureFile`) must
+// resolve inside the model's folder (the folder of the file given to the reader, subfolders
+// included). Refused, with an InputError naming the model file and the reference as written: an
+// absolute path, a path whose `..` leaves the folder, a path that reaches a file or folder
+// outside it through a symbolic link, a URI with a scheme other than `data:` (http:, file:, ...),
+// and in glTF URIs the percent-encoded forms of all of these (%2e%2e%2f), which are decoded
+// before the check. `data:` URIs are read as before. The one tolerance: an OBJ/MTL/PLY texture
+// given as an absolute path (as some exporters write them) is looked up by its file name in the
+// folder that names it, and read from there when it is found. A reference inside the folder whose
+// file is missing stays a warning (the material falls back to its flat colour, as before).
+// With allow_external_files, references are followed anywhere the process can read (the
+// behaviour before confinement; glTF URIs are still joined onto the model's folder, as tinygltf
+// does, so an absolute URI names a file below it), the limits still apply.
+struct ReadOptions {
+  bool allow_external_files = false;
+  ReadLimits limits;
+};
+
 // Dispatches on the extension (case-insensitive). Throws InputError for an unknown extension.
-Mesh read_mesh(const std::filesystem::path& path, ReadReport* report = nullptr);
-Mesh read_gltf(const std::filesystem::path& path, ReadReport* report = nullptr);
-Mesh read_obj(const std::filesystem::path& path, ReadReport* report = nullptr);
-Mesh read_ply(const std::filesystem::path& path, ReadReport* report = nullptr);
+Mesh read_mesh(const std::filesystem::path& path, ReadReport* report = nullptr,
+               const ReadOptions& options = {});
+Mesh read_gltf(const std::filesystem::path& path, ReadReport* report = nullptr,
+               const ReadOptions& options = {});
+Mesh read_obj(const std::filesystem::path& path, ReadReport* report = nullptr,
+              const ReadOptions& options = {});
+Mesh read_ply(const std::filesystem::path& path, ReadReport* report = nullptr,
+              const ReadOptions& options = {});
 
 // Dispatches on the extension: .glb, .obj or .ply. Throws InputError for any other.
 void write_mesh(const std::filesystem::path& path, const Mesh& mesh);

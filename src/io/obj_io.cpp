@@ -20,6 +20,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -34,6 +35,7 @@
 #include "elevate3d/version.hpp"
 #include "io/io_common.hpp"
 #include "io/mesh_io.hpp"
+#include "io/model_folder.hpp"
 
 namespace e3d {
 
@@ -41,8 +43,6 @@ namespace fs = std::filesystem;
 using io_detail::add_warning;
 
 namespace {
-
-constexpr std::size_t kMaxObjBytes = std::size_t{1} << 33;  // 8 GiB of text
 
 // Read-only stream over bytes already in memory (no copy).
 class MemoryBuf : public std::streambuf {
@@ -60,31 +60,37 @@ std::string trim(const std::string& s) {
   return s.substr(b, e - b + 1);
 }
 
-// Loads each mtllib relative to the OBJ's directory and remembers, per material, the directory
-// of the MTL it came from and whether it gave Kd.
+// Loads each mtllib relative to the OBJ's directory (confined to it, see ReadOptions) and
+// remembers, per material, the directory of the MTL it came from and whether it gave Kd. A
+// refused mtllib is kept and thrown once tinyobj has returned (an exception through its parser
+// would be caught there as a parse error).
 class MtlReader : public tinyobj::MaterialReader {
  public:
-  explicit MtlReader(fs::path obj_dir) : obj_dir_(std::move(obj_dir)) {}
+  MtlReader(const io_detail::ModelFolder& folder, const ReadLimits& limits)
+      : folder_(folder), limits_(limits), obj_dir_(folder.folder()) {}
 
   bool operator()(const std::string& mat_id, std::vector<tinyobj::material_t>* materials,
                   std::map<std::string, int>* mat_map, std::string* warn,
                   std::string* err) override {
-    std::string name = mat_id;
-    std::replace(name.begin(), name.end(), '\\', '/');
-    fs::path mtl = fs::path(name).is_absolute() ? fs::path(name) : obj_dir_ / name;
-    std::error_code ec;
-    if (!fs::is_regular_file(mtl, ec)) {
-      if (warn != nullptr) *warn += "material library '" + mat_id + "' not found\n";
+    fs::path mtl;
+    std::string content;
+    try {
+      mtl = folder_.resolve(mat_id, io_detail::ModelFolder::Kind::kPath, obj_dir_, "mtllib");
+      std::error_code ec;
+      if (!fs::is_regular_file(mtl, ec)) {
+        if (warn != nullptr) *warn += "material library '" + mat_id + "' not found\n";
+        return false;
+      }
+      const std::vector<std::uint8_t> bytes =
+          io_detail::read_file_bytes(mtl, limits_.max_file_bytes);
+      content.assign(bytes.begin(), bytes.end());
+    } catch (const InputError&) {
+      if (!refused_) refused_ = std::current_exception();
+      return false;
+    } catch (const IoError& e) {
+      if (warn != nullptr) *warn += std::string(e.what()) + "\n";
       return false;
     }
-    std::ifstream in(mtl, std::ios::binary);
-    if (!in) {
-      if (warn != nullptr) *warn += "cannot open material library '" + mtl.string() + "'\n";
-      return false;
-    }
-    std::stringstream text;
-    text << in.rdbuf();
-    const std::string content = text.str();
     record_kd(content);
     std::istringstream stream(content);
     const std::size_t before = materials->size();
@@ -99,6 +105,10 @@ class MtlReader : public tinyobj::MaterialReader {
   }
   [[nodiscard]] bool has_kd(const std::string& material) const {
     return with_kd_.count(material) > 0;
+  }
+  // Rethrows the first refused mtllib, if any.
+  void throw_refusal() const {
+    if (refused_) std::rethrow_exception(refused_);
   }
 
  private:
@@ -117,7 +127,10 @@ class MtlReader : public tinyobj::MaterialReader {
     }
   }
 
+  const io_detail::ModelFolder& folder_;
+  const ReadLimits& limits_;
   fs::path obj_dir_;
+  std::exception_ptr refused_;
   std::vector<fs::path> dirs_;
   std::set<std::string> with_kd_;
 };
@@ -180,12 +193,14 @@ std::vector<std::string> lines_of(const std::string& text) {
 
 }  // namespace
 
-Mesh read_obj(const fs::path& path, ReadReport* report) {
+Mesh read_obj(const fs::path& path, ReadReport* report, const ReadOptions& options) {
   const std::string source = path.string();
-  const std::vector<std::uint8_t> bytes = io_detail::read_file_bytes(path, kMaxObjBytes);
+  const ReadLimits& limits = options.limits;
+  const std::vector<std::uint8_t> bytes = io_detail::read_file_bytes(path, limits.max_file_bytes);
   MemoryBuf buf(bytes.data(), bytes.size());
   std::istream in(&buf);
-  MtlReader mtl_reader(path.parent_path());
+  const io_detail::ModelFolder folder(path, options);
+  MtlReader mtl_reader(folder, limits);
 
   tinyobj::attrib_t attrib;
   std::vector<tinyobj::shape_t> shapes;
@@ -198,6 +213,7 @@ Mesh read_obj(const fs::path& path, ReadReport* report) {
   } catch (const std::exception& e) {
     err += e.what();
   }
+  mtl_reader.throw_refusal();
   if (!ok) {
     throw InputError(source + ": not a readable OBJ file: " + trim(err));
   }
@@ -216,9 +232,10 @@ Mesh read_obj(const fs::path& path, ReadReport* report) {
 
   Mesh mesh;
   const std::size_t nv = attrib.vertices.size() / 3;
-  if (nv > io_detail::kMaxVertices) {
-    throw InputError(source + ": " + std::to_string(nv) +
-                     " vertices, more than this reader accepts");
+  if (nv > io_detail::max_vertices(limits)) {
+    throw io_detail::over_limit(source, "the file has " + std::to_string(nv) + " vertices",
+                                io_detail::max_vertices(limits),
+                                "three per face: max_faces, --max-faces");
   }
   mesh.positions.resize(nv);
   for (std::size_t i = 0; i < nv; ++i) {
@@ -266,9 +283,9 @@ Mesh read_obj(const fs::path& path, ReadReport* report) {
         offset += n;
         continue;  // triangulation is on: only malformed input gets here
       }
-      if (mesh.faces.size() >= io_detail::kMaxTriangles) {
-        throw InputError(source + ": more than " + std::to_string(io_detail::kMaxTriangles) +
-                         " triangles; this reader refuses it");
+      if (mesh.faces.size() >= limits.max_faces) {
+        throw io_detail::over_limit(source, "the file has more triangles", limits.max_faces,
+                                    "max_faces, --max-faces");
       }
       Eigen::Vector3i v, t, nm;
       bool has_t = true, has_n = true;
@@ -346,15 +363,11 @@ Mesh read_obj(const fs::path& path, ReadReport* report) {
       m.texture_name = texname;
       const WrapMode wrap = tm.diffuse_texopt.clamp ? WrapMode::kClamp : WrapMode::kRepeat;
       m.wrap_u = m.wrap_v = wrap;
-      std::string rel = texname;
-      std::replace(rel.begin(), rel.end(), '\\', '/');
       const fs::path dir = mtl_reader.dir_of(i);
-      fs::path file = fs::path(rel).is_absolute() ? fs::path(rel) : dir / rel;
+      const fs::path file =
+          folder.resolve(texname, io_detail::ModelFolder::Kind::kPath, dir,
+                         "map_Kd of material '" + tm.name + "'", /*beside_fallback=*/true);
       std::error_code ec;
-      if (!fs::is_regular_file(file, ec)) {
-        const fs::path beside = dir / fs::path(rel).filename();  // exporters' absolute paths
-        if (fs::is_regular_file(beside, ec)) file = beside;
-      }
       if (!fs::is_regular_file(file, ec)) {
         add_warning(report, source,
                     "material '" + tm.name + "': texture '" + texname + "' not found in '" +
@@ -364,11 +377,8 @@ Mesh read_obj(const fs::path& path, ReadReport* report) {
         if (const auto it = textures.find(key); it != textures.end()) {
           m.base_color_texture = it->second;
         } else {
-          try {
-            m.base_color_texture = io_detail::make_texture(read_image(file));
-          } catch (const InputError& e) {
-            throw InputError(source + ": material '" + tm.name + "': " + e.what());
-          }
+          m.base_color_texture = io_detail::read_texture(
+              file, source + ": material '" + tm.name + "': texture '" + texname + "'", limits);
           textures[key] = m.base_color_texture;
         }
       }

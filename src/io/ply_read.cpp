@@ -23,9 +23,9 @@
 #include <system_error>
 
 #include "core/error.hpp"
-#include "core/image_io.hpp"
 #include "io/io_common.hpp"
 #include "io/mesh_io.hpp"
+#include "io/model_folder.hpp"
 
 namespace e3d {
 
@@ -34,7 +34,6 @@ using io_detail::add_warning;
 
 namespace {
 
-constexpr std::size_t kMaxPlyBytes = std::size_t{1} << 33;
 constexpr std::size_t kMaxHeaderBytes = std::size_t{1} << 20;
 
 enum class Format { kAscii, kLittle, kBig };
@@ -324,9 +323,11 @@ float color_scale(Type t) {
 
 }  // namespace
 
-Mesh read_ply(const fs::path& path, ReadReport* report) {
+Mesh read_ply(const fs::path& path, ReadReport* report, const ReadOptions& options) {
   const std::string source = path.string();
-  const std::vector<std::uint8_t> bytes = io_detail::read_file_bytes(path, kMaxPlyBytes);
+  const ReadLimits& limits = options.limits;
+  const std::vector<std::uint8_t> bytes = io_detail::read_file_bytes(path, limits.max_file_bytes);
+  const io_detail::ModelFolder folder(path, options);
   const Header h = parse_header(bytes, source);
   Cursor cur(bytes, h.body_offset, h.format, source);
 
@@ -339,9 +340,10 @@ Mesh read_ply(const fs::path& path, ReadReport* report) {
 
   for (const Element& e : h.elements) {
     if (e.name == "vertex") {
-      if (e.count > io_detail::kMaxVertices) {
-        throw InputError(source + ": " + std::to_string(e.count) +
-                         " vertices, more than this reader accepts");
+      if (e.count > io_detail::max_vertices(limits)) {
+        throw io_detail::over_limit(
+            source, "the header declares " + std::to_string(e.count) + " vertices",
+            io_detail::max_vertices(limits), "three per face: max_faces, --max-faces");
       }
       // Slots: 0-2 position, 3-5 normal, 6-8 colour, 9-10 uv.
       std::vector<int> slot(e.properties.size(), -1);
@@ -419,6 +421,11 @@ Mesh read_ply(const fs::path& path, ReadReport* report) {
       have_normals = has_n;
       have_vertex_uv = has_uv;
     } else if (e.name == "face") {
+      if (e.count > limits.max_faces) {
+        throw io_detail::over_limit(source,
+                                    "the header declares " + std::to_string(e.count) + " faces",
+                                    limits.max_faces, "max_faces, --max-faces");
+      }
       int index_prop = -1, texcoord_prop = -1;
       for (std::size_t i = 0; i < e.properties.size(); ++i) {
         const Property& p = e.properties[i];
@@ -461,9 +468,9 @@ Mesh read_ply(const fs::path& path, ReadReport* report) {
         const bool tc_ok = tc.size() == 2 * poly.size();
         if (faces_have_texcoord && !tc_ok) ++bad_texcoord_lists;
         for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
-          if (mesh.faces.size() >= io_detail::kMaxTriangles) {
-            throw InputError(source + ": more than " + std::to_string(io_detail::kMaxTriangles) +
-                             " triangles; this reader refuses it");
+          if (mesh.faces.size() >= limits.max_faces) {
+            throw io_detail::over_limit(source, "the polygons make more triangles",
+                                        limits.max_faces, "max_faces, --max-faces");
           }
           mesh.faces.emplace_back(poly[0], poly[k], poly[k + 1]);
           if (faces_have_texcoord) {
@@ -530,18 +537,16 @@ Mesh read_ply(const fs::path& path, ReadReport* report) {
     std::string rel = h.texture_files.front();
     std::replace(rel.begin(), rel.end(), '\\', '/');
     m.texture_name = rel;
-    fs::path file = fs::path(rel).is_absolute() ? fs::path(rel) : path.parent_path() / rel;
+    const fs::path file =
+        folder.resolve(h.texture_files.front(), io_detail::ModelFolder::Kind::kPath,
+                       folder.folder(), "comment TextureFile", true);
     std::error_code ec;
-    if (!fs::is_regular_file(file, ec)) file = path.parent_path() / fs::path(rel).filename();
     if (!fs::is_regular_file(file, ec)) {
       add_warning(report, source,
                   "texture '" + rel + "' not found beside the PLY file; the mesh is untextured");
     } else {
-      try {
-        m.base_color_texture = io_detail::make_texture(read_image(file));
-      } catch (const InputError& err) {
-        throw InputError(source + ": " + err.what());
-      }
+      m.base_color_texture =
+          io_detail::read_texture(file, source + ": texture '" + rel + "'", limits);
     }
   }
   mesh.materials.push_back(std::move(m));

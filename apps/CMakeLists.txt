@@ -1,5 +1,6 @@
 add_executable(elevate3d
   main.cpp
+  read_options.cpp
   degrade.cpp
   enhance.cpp
   info.cpp

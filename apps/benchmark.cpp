@@ -30,6 +30,7 @@ struct BenchmarkArgs {
   std::optional<int> samples;
   bool no_eval_reports = false;
   bool no_refine = false;
+  ReadOptions read;
 };
 
 void run_benchmark_command(const BenchmarkArgs& args) {
@@ -48,6 +49,7 @@ void run_benchmark_command(const BenchmarkArgs& args) {
   if (args.samples) options.eval.surface_samples = *args.samples;
   options.write_eval_reports = !args.no_eval_reports;
   options.refine_missing = !args.no_refine;
+  options.read = args.read;
   if (!args.variants.empty()) options.variants = parse_variants(args.variants);
 
   BenchmarkCallbacks cb;
@@ -98,6 +100,7 @@ Command add_benchmark(CLI::App& app) {
                "Skip the per-variant eval reports (contact sheet, RAPSD plot)");
   app.add_flag("--no-refine", args->no_refine,
                "Start no refine: tabulate (and evaluate) only the variants refined already");
+  add_read_options(app, args->read);
   return [args] { run_benchmark_command(*args); };
 }
 

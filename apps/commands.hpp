@@ -8,6 +8,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "io/mesh_io.hpp"
+
 namespace e3d::cli {
 
 using Command = std::function<void()>;
@@ -21,6 +23,11 @@ Command add_refine(CLI::App& app);
 Command add_eval(CLI::App& app);
 Command add_benchmark(CLI::App& app);
 Command add_serve(CLI::App& app);
+
+// Registers the options of every command that reads models, into `options`: --allow-external-files
+// (confinement of a model's references to its folder), --max-faces and --max-texture-pixels (the
+// ReadLimits that the readers' refusals name). One definition, so that the commands agree.
+void add_read_options(CLI::App& app, ReadOptions& options);
 
 // Refuses an output path that names the input file (inputs are never overwritten).
 void refuse_overwriting_input(const std::string& input, const std::string& output);

@@ -17,6 +17,7 @@ struct DegradeArgs {
   std::string input;
   std::string output;
   DegradeOptions options;
+  ReadOptions read;
 };
 
 void run_degrade(const DegradeArgs& args) {
@@ -26,7 +27,7 @@ void run_degrade(const DegradeArgs& args) {
   if (ext != ".glb" && ext != ".obj") {
     throw InputError("output '" + args.output + "': write .glb or .obj (got '" + ext + "')");
   }
-  const Mesh mesh = read_mesh(args.input);
+  const Mesh mesh = read_mesh(args.input, nullptr, args.read);
   DegradeReport report;
   const Mesh degraded = degrade(mesh, args.options, &report);
   write_mesh(args.output, degraded);
@@ -49,6 +50,7 @@ Command add_degrade(CLI::App& app) {
   app.add_option("--blur", args->options.blur_sigma,
                  "Gaussian blur sigma in texels for every base-colour texture (paper: 8; 0: none)")
       ->capture_default_str();
+  add_read_options(app, args->read);
   return [args] { run_degrade(*args); };
 }
 

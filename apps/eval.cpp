@@ -24,10 +24,11 @@ struct EvalArgs {
   double lq_seconds = std::numeric_limits<double>::quiet_NaN();
   double refined_seconds = std::numeric_limits<double>::quiet_NaN();
   EvalOptions options;
+  ReadOptions read;
 };
 
 // Reads a model named by a command-line option, with the option in the message.
-Mesh read_model(const std::string& option, const std::string& path) {
+Mesh read_model(const std::string& option, const std::string& path, const ReadOptions& read) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     throw InputError("eval: " + option + " '" + path + "' does not exist");
@@ -36,7 +37,7 @@ Mesh read_model(const std::string& option, const std::string& path) {
     throw InputError("eval: " + option + " '" + path + "' is a folder, not a model file");
   }
   try {
-    return read_mesh(path);
+    return read_mesh(path, nullptr, read);
   } catch (const InputError& e) {
     throw InputError("eval: cannot load " + option + " '" + path + "': " + e.what());
   } catch (const IoError& e) {
@@ -55,11 +56,13 @@ void run_eval(const EvalArgs& args) {
   for (const std::string* input : {&args.hq, &args.lq, &args.refined}) {
     if (!input->empty()) refuse_overwriting_input(*input, args.output);
   }
-  const Mesh hq = read_model("--hq", args.hq);
+  const Mesh hq = read_model("--hq", args.hq, args.read);
   std::vector<EvalModel> models;
-  if (!args.lq.empty()) models.push_back({"LQ", read_model("--lq", args.lq), args.lq_seconds});
+  if (!args.lq.empty())
+    models.push_back({"LQ", read_model("--lq", args.lq, args.read), args.lq_seconds});
   if (!args.refined.empty()) {
-    models.push_back({"refined", read_model("--refined", args.refined), args.refined_seconds});
+    models.push_back(
+        {"refined", read_model("--refined", args.refined, args.read), args.refined_seconds});
   }
   spdlog::info("evaluating {} model(s) against {} from {} views at {}px, {} surface samples",
                models.size(), args.hq, args.options.views, args.options.resolution,
@@ -96,6 +99,7 @@ Command add_eval(CLI::App& app) {
   app.add_option("--lq-seconds", args->lq_seconds, "Time it took to make the LQ model (table)");
   app.add_option("--refined-seconds", args->refined_seconds,
                  "Time the refinement took (table's time column)");
+  add_read_options(app, args->read);
   return [args] { run_eval(*args); };
 }
 

@@ -16,6 +16,7 @@ namespace {
 struct InfoArgs {
   std::string input;
   bool json = false;
+  ReadOptions read;
 };
 
 nlohmann::json to_json(const Mesh& mesh, const MeshStats& s, const ReadReport& report) {
@@ -106,9 +107,10 @@ Command add_info(CLI::App& app) {
                  std::string("Model file (") + supported_mesh_extensions() + ")")
       ->required();
   app.add_flag("--json", args->json, "Print the summary as JSON on stdout");
+  add_read_options(app, args->read);
   return [args] {
     ReadReport report;
-    const Mesh mesh = read_mesh(args->input, &report);
+    const Mesh mesh = read_mesh(args->input, &report, args->read);
     const MeshStats stats = compute_stats(mesh);
     if (args->json) {
       std::cout << to_json(mesh, stats, report).dump(2) << "\n";

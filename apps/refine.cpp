@@ -50,11 +50,13 @@ struct RefineArgs {
   bool log_json = false;
   bool print_config = false;
   bool resume = false;
+  ReadOptions read;
 
   // Whether any option sets a config value (a resume without any reuses the stored config).
   [[nodiscard]] bool sets_config() const {
-    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || resolution || device ||
-           method || max_views || export_faces || texture_only || geometry_only || no_depth_prior;
+    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint ||
+           resolution || device || method || max_views || export_faces || texture_only ||
+           geometry_only || no_depth_prior;
   }
 };
 
@@ -277,7 +279,7 @@ void run_refine(const RefineArgs& args) {
   check_output_folder(args.output);
 
   ReadReport report;
-  Mesh mesh = read_mesh(args.input, &report);
+  Mesh mesh = read_mesh(args.input, &report, args.read);
   for (const auto& w : report.warnings) spdlog::warn("{}", w);
 
   const auto t0 = Clock::now();
@@ -358,6 +360,7 @@ Command add_refine(CLI::App& app) {
   app.add_flag("--log-json", args->log_json, "One JSON line per view on stdout");
   app.add_flag("--print-config", args->print_config,
                "Print the resolved configuration as YAML and exit");
+  add_read_options(app, args->read);
   return [args] { run_refine(*args); };
 }
 

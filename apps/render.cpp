@@ -31,6 +31,7 @@ struct RenderArgs {
   bool supersample = false;
   bool all_layers = false;
   double fill = 0.9;
+  ReadOptions read;
 };
 
 Image face_id_image(const GBuffer& g) {
@@ -73,7 +74,7 @@ void run_render(const RenderArgs& args) {
       args.views.empty() ? view_preset(args.preset) : parse_views(args.views);
 
   ReadReport report;
-  Mesh mesh = read_mesh(args.input, &report);
+  Mesh mesh = read_mesh(args.input, &report, args.read);
   const Similarity normalization = normalize_mesh(mesh);
   spdlog::info("{}: {} faces, {} materials; rendering {} views at {}x{}", args.input,
                mesh.faces.size(), mesh.materials.size(), views.size(), args.resolution,
@@ -150,6 +151,7 @@ Command add_render(CLI::App& app) {
   app.add_option("--fill", args->fill,
                  "Fraction of half the image covered by the object's largest projected extent")
       ->capture_default_str();
+  add_read_options(app, args->read);
   return [args] { run_render(*args); };
 }
 

@@ -27,10 +27,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-using nlohmann::json;
 using benchmark_detail::lookup;
 using benchmark_detail::metrics_json;
 using benchmark_detail::number_or_null;
+using nlohmann::json;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr const char* kLq = "LQ";
@@ -253,13 +253,13 @@ class AssetRun {
   const Mesh& hq() {
     if (!hq_) {
       log("", "loading " + asset_.path.string());
-      hq_ = std::make_unique<Mesh>(read_mesh(asset_.path));
+      hq_ = std::make_unique<Mesh>(read_mesh(asset_.path, nullptr, options_.read));
     }
     return *hq_;
   }
 
   const Mesh& lq() {
-    if (!lq_) lq_ = std::make_unique<Mesh>(read_mesh(paths_.lq));
+    if (!lq_) lq_ = std::make_unique<Mesh>(read_mesh(paths_.lq, nullptr, options_.read));
     return *lq_;
   }
 
@@ -443,7 +443,8 @@ class AssetRun {
     for (const std::string& name : pending) {
       if (name == kLq) continue;
       try {
-        models.push_back({name, read_mesh(paths_.refined(name)), refine_seconds(name)});
+        models.push_back(
+            {name, read_mesh(paths_.refined(name), nullptr, options_.read), refine_seconds(name)});
       } catch (const std::exception& e) {
         fail(name, "evaluate", e.what());
       }

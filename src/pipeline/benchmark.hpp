@@ -36,6 +36,7 @@
 
 #include "eval/degrade.hpp"
 #include "eval/evaluate.hpp"
+#include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
 
 namespace e3d {
@@ -92,6 +93,9 @@ struct BenchmarkOptions {
   // BenchmarkResult::not_run), e.g. to tabulate a benchmark that is still running elsewhere or
   // was stopped. Degrading and evaluating still run where their outputs are missing.
   bool refine_missing = true;
+  // How the assets (and the LQ and refined models the benchmark writes) are read: confinement of
+  // their references, size limits (io/mesh_io.hpp).
+  ReadOptions read;
 };
 
 // The metrics of one model (LQ or a variant) on one asset, keyed as in benchmark_metric_columns().

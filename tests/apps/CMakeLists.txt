@@ -1,5 +1,5 @@
 # End-to-end tests of the command-line tool: run the real binary, check exit codes and outputs.
-e3d_add_test(test_cli SOURCES cli_test.cpp LIBS elevate3d_io elevate3d_core)
+e3d_add_test(test_cli SOURCES cli_test.cpp read_options_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_cli elevate3d)
 # `elevate3d enhance` end to end, at 32×32 and a few steps.

@@ -518,6 +518,17 @@ void check_same_run(const fs::path& run_dir, const nlohmann::json& run, const Re
                    "directory");
 }
 
+// Only debris of a run killed before its run.json: the probe, temporaries, config.yaml.
+bool only_set_up_debris(const fs::path& run_dir) {
+  std::error_code ec;
+  for (const fs::directory_entry& e : fs::directory_iterator(run_dir, ec)) {
+    const std::string n = e.path().filename().string();
+    const bool temporary = n[0] == '.' && n.find(".tmp-") != std::string::npos;
+    if (n != "config.yaml" && n.rfind(".e3d-write-probe-", 0) != 0 && !temporary) return false;
+  }
+  return !ec;
+}
+
 }  // namespace
 
 std::optional<RunCheckpoint> prepare_run_directory(const fs::path& run_dir,
@@ -525,9 +536,16 @@ std::optional<RunCheckpoint> prepare_run_directory(const fs::path& run_dir,
                                                    const RefineOptions& options,
                                                    const std::string& input_hash) {
   std::error_code ec;
-  const bool empty =
+  bool empty =
       !fs::exists(run_dir, ec) || (fs::is_directory(run_dir, ec) && fs::is_empty(run_dir, ec));
   const bool is_run = fs::is_regular_file(run_dir / "run.json", ec);
+  // A run stopped while it set its directory up has nothing to resume: start it afresh.
+  if (!empty && !is_run && options.resume && only_set_up_debris(run_dir)) {
+    spdlog::warn("refine --resume: '{}' was left before its run began; starting afresh there",
+                 run_dir.string());
+    for (const fs::directory_entry& e : fs::directory_iterator(run_dir)) fs::remove_all(e.path());
+    empty = true;
+  }
   if (!empty && !options.resume) {
     throw InputError("refine: the run directory '" + run_dir.string() +
                      "' exists and is not empty; give a new one" +

@@ -12,11 +12,11 @@
 #include <stdexcept>
 #include <string>
 
+#include "../temp_dir.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/refine.hpp"
 #include "pipeline/run_state.hpp"
-#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -317,6 +317,43 @@ TEST(Resume, MissingDirectoryStartsAFreshRun) {
   EXPECT_TRUE(fs::exists(d / "refined.glb"));
   EXPECT_EQ(read_json(d / "checkpoint.json").at("refined_count").get<int>(), 1);
   fs::remove_all(d);
+}
+
+// A run killed while it set its directory up (after config.yaml, before run.json; or while the
+// write probe existed) left no record: --resume starts it afresh instead of refusing a directory
+// it does not recognize. Anything else in such a directory is still refused.
+TEST(Resume, DirectoryLeftBeforeRunJsonStartsAfresh) {
+  const Mesh spot = read_mesh(kSpot);
+  RefineConfig config = small_config();
+  config.run.max_views = 1;
+  config.run.texture_only = true;
+  const fs::path d = temp_dir("setup_debris");
+  fs::create_directories(d);
+  std::ofstream(d / "config.yaml") << "run:\n  seed: 1\n";
+  std::ofstream(d / ".e3d-write-probe-123") << "x";
+  std::ofstream(d / ".run.json.tmp-123-1") << "{\"form";
+  EXPECT_NE(message_of([&] {
+              (void)refine_mesh(spot, config, d, {}, {false, "spot"});
+            }).find("not empty"),
+            std::string::npos);
+  const RefineResult r = refine_mesh(spot, config, d, {}, {true, "spot"});
+  EXPECT_EQ(r.resumed_views, 0);
+  EXPECT_TRUE(fs::exists(d / "run.json"));
+  EXPECT_FALSE(fs::exists(d / ".e3d-write-probe-123"));
+  EXPECT_FALSE(fs::exists(d / ".run.json.tmp-123-1"));
+  EXPECT_EQ(read_json(d / "checkpoint.json").at("refined_count").get<int>(), 1);
+
+  const fs::path foreign = temp_dir("setup_debris_foreign");
+  fs::create_directories(foreign);
+  std::ofstream(foreign / "config.yaml") << "run:\n  seed: 1\n";
+  std::ofstream(foreign / "notes.txt") << "mine";
+  EXPECT_NE(message_of([&] {
+              (void)refine_mesh(spot, config, foreign, {}, {true, "spot"});
+            }).find("not a run directory"),
+            std::string::npos);
+  EXPECT_TRUE(fs::exists(foreign / "notes.txt"));
+  fs::remove_all(d);
+  fs::remove_all(foreign);
 }
 
 }  // namespace

@@ -100,7 +100,8 @@ Command add_benchmark(CLI::App& app) {
                "Skip the per-variant eval reports (contact sheet, RAPSD plot)");
   app.add_flag("--no-refine", args->no_refine,
                "Start no refine: tabulate (and evaluate) only the variants refined already");
-  add_read_options(app, args->read);
+  args->read.limits.max_faces = kSimplifyMaxFaces;
+  add_read_options(app, args->read, "degrading an asset takes about 3.4 GB per million faces");
   return [args] { run_benchmark_command(*args); };
 }
 

@@ -4,7 +4,9 @@
 // codes (0 ok; 1 bad input or usage: InputError, IoError, BackendError, SolverError; 2 internal
 // error).
 
+#include <cstddef>
 #include <functional>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
@@ -26,8 +28,17 @@ Command add_serve(CLI::App& app);
 
 // Registers the options of every command that reads models, into `options`: --allow-external-files
 // (confinement of a model's references to its folder), --max-faces and --max-texture-pixels (the
-// ReadLimits that the readers' refusals name). One definition, so that the commands agree.
-void add_read_options(CLI::App& app, ReadOptions& options);
+// ReadLimits that the readers' refusals name), with `options`' values as defaults. One
+// definition, so that the commands agree. `why_max_faces`, when given, says in the help why the
+// command's --max-faces default is lower than the reader's.
+void add_read_options(CLI::App& app, ReadOptions& options, const std::string& why_max_faces = "");
+
+// --max-faces defaults of the commands whose memory grows fastest with the input's face count
+// (measured on 1M- and 5M-face inputs, bench/RESULTS.md "Scale"; the readers' own default is
+// ReadLimits::max_faces, 2^25): degrade and benchmark simplify the input (about 3.4 GB per
+// million faces), refine fuses and renders it (2.7 GB at 5M faces, 128 px, one view).
+inline constexpr std::size_t kSimplifyMaxFaces = 2'000'000;
+inline constexpr std::size_t kRefineMaxFaces = 10'000'000;
 
 // Refuses an output path that names the input file (inputs are never overwritten).
 void refuse_overwriting_input(const std::string& input, const std::string& output);

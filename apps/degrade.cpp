@@ -50,7 +50,8 @@ Command add_degrade(CLI::App& app) {
   app.add_option("--blur", args->options.blur_sigma,
                  "Gaussian blur sigma in texels for every base-colour texture (paper: 8; 0: none)")
       ->capture_default_str();
-  add_read_options(app, args->read);
+  args->read.limits.max_faces = kSimplifyMaxFaces;
+  add_read_options(app, args->read, "simplification takes about 3.4 GB per million faces");
   return [args] { run_degrade(*args); };
 }
 

@@ -7,7 +7,7 @@
 
 namespace e3d::cli {
 
-void add_read_options(CLI::App& app, ReadOptions& options) {
+void add_read_options(CLI::App& app, ReadOptions& options, const std::string& why_max_faces) {
   app.add_flag(
       "--allow-external-files", options.allow_external_files,
       "Follow the model's references to files outside its folder (absolute paths, '..', "
@@ -15,7 +15,8 @@ void add_read_options(CLI::App& app, ReadOptions& options) {
       "untrusted input, and its buffers, MTL and textures are read only inside its folder");
   app.add_option("--max-faces", options.limits.max_faces,
                  "Refuse models with more triangles (and more than three vertices per triangle) "
-                 "before reading them into memory")
+                 "before reading them into memory" +
+                     (why_max_faces.empty() ? std::string() : " (" + why_max_faces + ")"))
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   app.add_option("--max-texture-pixels", options.limits.max_texture_pixels,

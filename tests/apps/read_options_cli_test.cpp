@@ -1,7 +1,8 @@
 // The read options every model-reading command shares (apps/read_options.cpp): a model whose
 // buffer lies outside its folder is refused by `info` and `render` with exit code 1 and a message
 // naming the reference and the flag, and read with --allow-external-files; the size limits are
-// flags whose refusals name them; every command that reads models has the three flags.
+// flags whose refusals name them; every command that reads models has the three flags, degrade,
+// benchmark and refine with lower --max-faces defaults.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -81,6 +82,11 @@ TEST(ReadOptionsCli, EveryCommandThatReadsModelsHasTheFlags) {
       EXPECT_NE(r.out.find(flag), std::string::npos) << command << " lacks " << flag;
     }
   }
+  // The commands whose memory grows fastest with the face count refuse large inputs sooner.
+  EXPECT_NE(run_cli("degrade --help").out.find("POSITIVE=2000000"), std::string::npos);
+  EXPECT_NE(run_cli("benchmark --help").out.find("POSITIVE=2000000"), std::string::npos);
+  EXPECT_NE(run_cli("refine --help").out.find("POSITIVE=10000000"), std::string::npos);
+  EXPECT_NE(run_cli("info --help").out.find("POSITIVE=33554432"), std::string::npos);
 }
 
 }  // namespace

@@ -13,6 +13,9 @@ option(ELEVATE3D_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
 option(ELEVATE3D_SANITIZE "Build with address + undefined behaviour sanitizers" OFF)
 option(ELEVATE3D_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(ELEVATE3D_BUILD_BENCH "Build the benchmarks in bench/" ON)
+option(ELEVATE3D_FUZZ
+  "Build the libFuzzer targets of tests/fuzz (clang only; everything with ASan + UBSan; scripts/fuzz)"
+  OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -46,6 +49,17 @@ if(ELEVATE3D_SANITIZE)
   target_compile_options(elevate3d_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
   target_link_options(elevate3d_options INTERFACE -fsanitize=address,undefined)
 endif()
+if(ELEVATE3D_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "ELEVATE3D_FUZZ needs clang's libFuzzer: configure with "
+                        "-DCMAKE_CXX_COMPILER=clang++-14 in a build directory of its own "
+                        "(scripts/fuzz does both)")
+  endif()
+  # Coverage instrumentation for libFuzzer in every library of ours; UB aborts (a finding).
+  target_compile_options(elevate3d_options INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                         -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(elevate3d_options INTERFACE -fsanitize=address,undefined)
+endif()
 target_include_directories(elevate3d_options INTERFACE ${PROJECT_SOURCE_DIR}/src)
 
 configure_file(cmake/version.hpp.in ${PROJECT_BINARY_DIR}/generated/elevate3d/version.hpp @ONLY)
@@ -67,6 +81,9 @@ if(ELEVATE3D_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(ELEVATE3D_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 if(ELEVATE3D_BUILD_BENCH)
   add_subdirectory(bench)

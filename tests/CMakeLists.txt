@@ -29,3 +29,6 @@ add_subdirectory(texture)
 add_subdirectory(pipeline)
 add_subdirectory(apps)
 add_subdirectory(deploy)
+if(NOT ELEVATE3D_FUZZ)  # the fuzz build adds tests/fuzz itself
+  add_subdirectory(fuzz)
+endif()

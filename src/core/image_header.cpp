@@ -33,18 +33,19 @@ class Bytes {
   std::span<const std::uint8_t> b_;
 };
 
-std::optional<ImageHeader> make(const char* format, std::uint64_t w, std::uint64_t h) {
+std::optional<ImageHeader> make(const char* format, std::uint64_t w, std::uint64_t h,
+                                double max_pixels_per_byte) {
   constexpr std::uint64_t kIntMax = 0x7fffffff;
   if (w == 0 || h == 0) return std::nullopt;
   // Sizes beyond int are kept as the largest int: still far over any pixel limit.
   return ImageHeader{format, static_cast<int>(w > kIntMax ? kIntMax : w),
-                     static_cast<int>(h > kIntMax ? kIntMax : h)};
+                     static_cast<int>(h > kIntMax ? kIntMax : h), max_pixels_per_byte};
 }
 
 std::optional<ImageHeader> png(const Bytes& b) {
   // Signature, then the IHDR chunk (length, type, width, height), which must come first.
   if (!b.has(0, 24) || !b.starts(12, "IHDR")) return std::nullopt;
-  return make("PNG", b.be(16, 4), b.be(20, 4));
+  return make("PNG", b.be(16, 4), b.be(20, 4), 8256.0);
 }
 
 std::optional<ImageHeader> jpeg(const Bytes& b) {
@@ -66,7 +67,8 @@ std::optional<ImageHeader> jpeg(const Bytes& b) {
         marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
     if (sof) {
       if (length < 7 || !b.has(pos, 7)) return std::nullopt;
-      return make("JPEG", b.be(pos + 5, 2), b.be(pos + 3, 2));
+      // SOF9-SOF15 are arithmetic-coded: no bound on how little a block takes.
+      return make("JPEG", b.be(pos + 5, 2), b.be(pos + 3, 2), marker >= 0xC9 ? 0.0 : 1024.0);
     }
     pos += length;
   }
@@ -78,15 +80,15 @@ std::optional<ImageHeader> webp(const Bytes& b) {
   if (b.starts(12, "VP8 ")) {
     // Frame tag (3 bytes), start code 9d 01 2a, then 14-bit width and height.
     if (b.u8(23) != 0x9D || b.u8(24) != 0x01 || b.u8(25) != 0x2A) return std::nullopt;
-    return make("WebP", b.le(26, 2) & 0x3FFF, b.le(28, 2) & 0x3FFF);
+    return make("WebP", b.le(26, 2) & 0x3FFF, b.le(28, 2) & 0x3FFF, 0.0);
   }
   if (b.starts(12, "VP8L")) {
     if (b.u8(20) != 0x2F) return std::nullopt;
     const std::uint32_t bits = b.le(21, 4);
-    return make("WebP", (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1);
+    return make("WebP", (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1, 0.0);
   }
   if (b.starts(12, "VP8X")) {
-    return make("WebP", std::uint64_t{b.le(24, 3)} + 1, std::uint64_t{b.le(27, 3)} + 1);
+    return make("WebP", std::uint64_t{b.le(24, 3)} + 1, std::uint64_t{b.le(27, 3)} + 1, 0.0);
   }
   return std::nullopt;
 }
@@ -96,16 +98,25 @@ std::optional<ImageHeader> bmp(const Bytes& b) {
   const std::uint32_t dib = b.le(14, 4);
   if (dib == 12) {
     if (!b.has(18, 4)) return std::nullopt;
-    return make("BMP", b.le(18, 2), b.le(20, 2));
+    return make("BMP", b.le(18, 2), b.le(20, 2), 8.0);
   }
   if (dib < 40 || !b.has(18, 8)) return std::nullopt;
   const auto w = static_cast<std::int32_t>(b.le(18, 4));
   const auto h = static_cast<std::int32_t>(b.le(22, 4));  // negative: rows top-down
   if (w <= 0 || h == 0 || h == INT32_MIN) return std::nullopt;
-  return make("BMP", static_cast<std::uint64_t>(w), static_cast<std::uint64_t>(h < 0 ? -h : h));
+  // Compression 1 and 2 are run-length coded (a delta escape skips 255x255 pixels in 4 bytes).
+  const bool rle = b.has(30, 4) && (b.le(30, 4) == 1 || b.le(30, 4) == 2);
+  return make("BMP", static_cast<std::uint64_t>(w), static_cast<std::uint64_t>(h < 0 ? -h : h),
+              rle ? 0.0 : 8.0);
 }
 
 }  // namespace
+
+bool declares_more_than_it_holds(const ImageHeader& header, std::size_t bytes) {
+  const double pixels = static_cast<double>(header.width) * static_cast<double>(header.height);
+  return header.max_pixels_per_byte > 0.0 &&
+         pixels > header.max_pixels_per_byte * static_cast<double>(bytes);
+}
 
 std::optional<ImageHeader> read_image_header(std::span<const std::uint8_t> bytes) {
   const Bytes b(bytes);

@@ -97,13 +97,21 @@ Image decode_image(std::span<const std::uint8_t> bytes, const std::string& what)
   configure_opencv_codecs();
   if (bytes.empty()) throw InputError(what + ": image data is empty");
   // OpenCV checks its own limit too, but only for the decoders that report a size first.
-  if (const auto h = read_image_header(bytes);
-      h && static_cast<std::size_t>(h->width) * static_cast<std::size_t>(h->height) >
-               Image::kMaxPixels) {
-    throw InputError(what + ": the " + h->format + " header declares " + std::to_string(h->width) +
-                     "x" + std::to_string(h->height) + " pixels, more than the " +
-                     std::to_string(Image::kMaxPixels) +
-                     " an image may have; the file is corrupt or hostile");
+  if (const auto h = read_image_header(bytes)) {
+    const std::string declared = "the " + h->format + " header declares " +
+                                 std::to_string(h->width) + "x" + std::to_string(h->height) +
+                                 " pixels";
+    if (static_cast<std::size_t>(h->width) * static_cast<std::size_t>(h->height) >
+        Image::kMaxPixels) {
+      throw InputError(what + ": " + declared + ", more than the " +
+                       std::to_string(Image::kMaxPixels) +
+                       " an image may have; the file is corrupt or hostile");
+    }
+    if (declares_more_than_it_holds(*h, bytes.size())) {
+      throw InputError(what + ": " + declared + ", more than " + std::to_string(bytes.size()) +
+                       " bytes of " + h->format +
+                       " can hold; the file is truncated or its header lies");
+    }
   }
   cv::Mat decoded;
   try {

@@ -83,5 +83,39 @@ TEST(ImageHeader, DecodeImageRefusesAHeaderOverTheImageLimit) {
   }
 }
 
+// Found by the image fuzzer (tests/fuzz_corpus/image/slow-unit-*): 121 bytes of JPEG whose SOF
+// declares 16399x2813 decoded, from data the file does not hold, into 46M grey pixels (10 s and
+// 0.7 GB under the fuzzer). Refused from the header; uniform images that compress far better
+// than real textures still decode.
+TEST(ImageHeader, DecodeImageRefusesMorePixelsThanTheBytesCanHold) {
+  std::vector<std::uint8_t> jpg = encoded(".jpg", 8, 8, 1);
+  std::size_t sof = 2;
+  while (!(jpg[sof] == 0xFF && jpg[sof + 1] == 0xC0)) ++sof;
+  jpg[sof + 5] = 0x0A;  // height 2813
+  jpg[sof + 6] = 0xFD;
+  jpg[sof + 7] = 0x40;  // width 16399
+  jpg[sof + 8] = 0x0F;
+  const auto h = read_image_header(jpg);
+  ASSERT_TRUE(h);
+  EXPECT_EQ(h->width, 16399);
+  EXPECT_EQ(h->height, 2813);
+  EXPECT_TRUE(declares_more_than_it_holds(*h, jpg.size()));
+  try {
+    (void)decode_image(jpg, "tiny.jpg");
+    FAIL() << "no InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated or its header lies"), std::string::npos)
+        << e.what();
+  }
+  for (const char* ext : {".png", ".jpg", ".bmp"}) {
+    const std::vector<std::uint8_t> uniform = encoded(ext, 2000, 2000, 3);
+    const auto u = read_image_header(uniform);
+    ASSERT_TRUE(u) << ext;
+    EXPECT_FALSE(declares_more_than_it_holds(*u, uniform.size()))
+        << ext << ": " << uniform.size() << " bytes";
+    EXPECT_EQ(decode_image(uniform, ext).width(), 2000);
+  }
+}
+
 }  // namespace
 }  // namespace e3d

@@ -90,6 +90,21 @@ TEST(Config, YamlRoundTripKeepsEveryValue) {
   EXPECT_EQ(back.geometry.blend, "rnm");
 }
 
+// Found by the config fuzzer (tests/fuzz_corpus/config/crash-*): a double-quoted YAML string
+// over several lines holds line breaks, which config_to_yaml wrote raw, so that reading the
+// written file folded them into spaces and a resumed run's config no longer matched its
+// config.yaml. Control characters are now escaped.
+TEST(Config, StringsWithControlCharactersReadBackUnchanged) {
+  RefineConfig c = parse_config_yaml("run:\n  prompt: \"two\n\n  lines\\tand a tab\"\n");
+  EXPECT_EQ(c.run.prompt, "two\nlines\tand a tab");
+  c.remote.token_env = std::string("a\rb\x01c\x7f\\\"d\n", 11);
+  const std::string yaml = config_to_yaml(c);
+  const RefineConfig back = parse_config_yaml(yaml);
+  EXPECT_EQ(back.run.prompt, c.run.prompt);
+  EXPECT_EQ(back.remote.token_env, c.remote.token_env);
+  EXPECT_EQ(config_to_yaml(back), yaml);
+}
+
 TEST(Config, PartialFileKeepsOtherValues) {
   const RefineConfig c = parse_config_yaml("views:\n  tau: 0.25\nfusion:\n  octree_depth: 8\n");
   EXPECT_DOUBLE_EQ(c.views.tau, 0.25);

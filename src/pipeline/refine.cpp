@@ -334,6 +334,13 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   }
   if (checkpoint.last_fusion_order >= 0) rerender_projection_depths(loop);
   loop.checkpoint = checkpoint;
+  // A run killed after a checkpoint but before it removed the fused mesh that checkpoint
+  // superseded (finish_view) left that mesh.rawmesh behind: only the last fusion's belongs.
+  for (const CheckpointView& v : checkpoint.views) {
+    if (v.record.order == checkpoint.last_fusion_order) continue;
+    std::error_code ec;
+    fs::remove(folder(v) / kMeshRaw, ec);
+  }
 }
 
 // checkpoint.json (everything a resume needs besides the view folders) and views.json (for

@@ -1,7 +1,12 @@
 #include "core/image_io.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <mutex>
 #include <string>
 
@@ -70,6 +75,29 @@ cv::Mat encodable_mat(const Image& image, int cv_depth) {
   cv::Mat out;
   clamped.convertTo(out, cv_depth, scale);  // convertTo rounds to nearest
   return out;
+}
+
+// Writes `bytes` to `tmp`; the IoError names `target` and the system's reason.
+void write_bytes(const fs::path& tmp, const std::vector<std::uint8_t>& bytes,
+                 const fs::path& target) {
+  const auto fail = [&] {
+    return IoError("cannot write image '" + target.string() + "': " + std::strerror(errno));
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw fail();
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      if (n == 0) errno = EIO;
+      const IoError e = fail();
+      ::close(fd);
+      throw e;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (::close(fd) != 0) throw fail();
 }
 
 }  // namespace
@@ -143,6 +171,20 @@ void write_image(const fs::path& path, const Image& image, BitDepth depth) {
                      "' (use .png, .jpg or .exr)");
   }
   const cv::Mat m = encodable_mat(image, cv_depth);
+  if (ext != ".exr") {
+    // Encoded in memory and written here, so that a full disk's error (errno) reaches the
+    // message; imwrite reports only that libpng or libjpeg failed.
+    std::vector<std::uint8_t> bytes;
+    bool ok = false;
+    try {
+      ok = cv::imencode(ext, m, bytes);
+    } catch (const cv::Exception& e) {
+      throw IoError("cannot encode image '" + path.string() + "': " + e.what());
+    }
+    if (!ok) throw IoError("cannot encode image '" + path.string() + "'");
+    write_atomically(path, [&](const fs::path& tmp) { write_bytes(tmp, bytes, path); });
+    return;
+  }
   write_atomically(path, [&](const fs::path& tmp) {
     bool ok = false;
     try {

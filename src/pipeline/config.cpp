@@ -502,11 +502,21 @@ RefineConfig parse_config_yaml(const std::string& text, RefineConfig base) {
   if (!root || root.IsNull()) return base;
   if (!root.IsMap()) throw InputError("config YAML: the top level must be a map of sections");
   for (const auto& section : root) {
+    // A complex key ("? a: b") is a map or a list, which as<std::string> would throw on.
+    if (!section.first.IsScalar()) {
+      throw InputError("config YAML: section names must be plain names (a complex key at line " +
+                       std::to_string(section.first.Mark().line + 1) + ")");
+    }
     const std::string name = section.first.as<std::string>();
     if (!section.second.IsMap()) {
       throw InputError("config YAML: section '" + name + "' must be a map of keys");
     }
     for (const auto& kv : section.second) {
+      if (!kv.first.IsScalar()) {
+        throw InputError("config YAML: the keys of section '" + name +
+                         "' must be plain names (a complex key at line " +
+                         std::to_string(kv.first.Mark().line + 1) + ")");
+      }
       const std::string key = name + "." + kv.first.as<std::string>();
       if (!kv.second.IsScalar() && !kv.second.IsNull()) {
         throw InputError("config key '" + key + "' must have a single value");

@@ -105,6 +105,21 @@ TEST(Config, StringsWithControlCharactersReadBackUnchanged) {
   EXPECT_EQ(config_to_yaml(back), yaml);
 }
 
+// Found by fuzz_config: a complex key ("? resolution: 118", a map as a key) threw yaml-cpp's
+// bad conversion out of the parser, which the CLI reports as an internal error (exit 2).
+TEST(Config, ComplexKeysAreInputErrors) {
+  for (const char* yaml : {"run:\n  seed: 7\n? resolution: 118\n", "? [a, b]\n: {seed: 1}\n",
+                           "run:\n  ? {a: 1}\n  : 2\n"}) {
+    try {
+      [[maybe_unused]] const RefineConfig c = parse_config_yaml(yaml);
+      ADD_FAILURE() << "accepted " << yaml;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("plain names"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("line "), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Config, PartialFileKeepsOtherValues) {
   const RefineConfig c = parse_config_yaml("views:\n  tau: 0.25\nfusion:\n  octree_depth: 8\n");
   EXPECT_DOUBLE_EQ(c.views.tau, 0.25);

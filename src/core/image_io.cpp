@@ -1,6 +1,8 @@
 #include "core/image_io.hpp"
 
 #include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -100,6 +102,28 @@ void write_bytes(const fs::path& tmp, const std::vector<std::uint8_t>& bytes,
   if (::close(fd) != 0) throw fail();
 }
 
+// OpenEXR writes through its own stream and imwrite reports only that it failed (errno is gone by
+// then): the likely cause, from the file size limit and the free space, or nothing.
+std::string write_failure_cause(const fs::path& tmp) {
+  std::error_code ec;
+  const std::uintmax_t written = fs::file_size(tmp, ec);
+  rlimit limit{};
+  if (!ec && ::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
+      written + 65536 >= limit.rlim_cur) {
+    return ": " + std::string(std::strerror(EFBIG)) + " (the file size limit, ulimit -f, is " +
+           std::to_string(limit.rlim_cur) + " bytes)";
+  }
+  struct statvfs fs_info {};
+  const fs::path dir = tmp.parent_path().empty() ? fs::path(".") : tmp.parent_path();
+  if (::statvfs(dir.c_str(), &fs_info) == 0 &&
+      static_cast<std::uintmax_t>(fs_info.f_bavail) * fs_info.f_frsize < (1u << 20)) {
+    return ": " + std::string(std::strerror(ENOSPC)) + " (" +
+           std::to_string(static_cast<std::uintmax_t>(fs_info.f_bavail) * fs_info.f_frsize) +
+           " bytes free)";
+  }
+  return "";
+}
+
 }  // namespace
 
 Image read_image(const fs::path& path) {
@@ -192,7 +216,7 @@ void write_image(const fs::path& path, const Image& image, BitDepth depth) {
     } catch (const cv::Exception& e) {
       throw IoError("cannot write image '" + path.string() + "': " + e.what());
     }
-    if (!ok) throw IoError("cannot write image '" + path.string() + "'");
+    if (!ok) throw IoError("cannot write image '" + path.string() + "'" + write_failure_cause(tmp));
   });
 }
 

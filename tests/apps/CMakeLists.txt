@@ -26,3 +26,8 @@ add_dependencies(test_benchmark_cli elevate3d)
 e3d_add_test(test_serve_cli SOURCES serve_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_serve_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_serve_cli elevate3d)
+# SIGKILL inside fusion, the bake and the output writes, and a full disk (RLIMIT_FSIZE) at each
+# output stage, then --resume: the same bytes (issue 20; the full trials: scripts/hard-stop-trials).
+e3d_add_test(test_hard_stops_cli SOURCES hard_stop_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(test_hard_stops_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_hard_stops_cli elevate3d)

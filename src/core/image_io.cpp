@@ -103,12 +103,15 @@ void write_bytes(const fs::path& tmp, const std::vector<std::uint8_t>& bytes,
 }
 
 // OpenEXR writes through its own stream and imwrite reports only that it failed (errno is gone by
-// then): the likely cause, from the file size limit and the free space, or nothing.
-std::string write_failure_cause(const fs::path& tmp) {
+// then, and OpenCV has removed the partial file): the likely cause, from the file size limit
+// against what the file could need (`raw_bytes`, its uncompressed pixels) and the free space, or
+// nothing.
+std::string write_failure_cause(const fs::path& tmp, std::uintmax_t raw_bytes) {
   std::error_code ec;
-  const std::uintmax_t written = fs::file_size(tmp, ec);
+  std::uintmax_t written = fs::file_size(tmp, ec);
+  if (ec) written = raw_bytes;
   rlimit limit{};
-  if (!ec && ::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
+  if (::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
       written + 65536 >= limit.rlim_cur) {
     return ": " + std::string(std::strerror(EFBIG)) + " (the file size limit, ulimit -f, is " +
            std::to_string(limit.rlim_cur) + " bytes)";
@@ -216,7 +219,10 @@ void write_image(const fs::path& path, const Image& image, BitDepth depth) {
     } catch (const cv::Exception& e) {
       throw IoError("cannot write image '" + path.string() + "': " + e.what());
     }
-    if (!ok) throw IoError("cannot write image '" + path.string() + "'" + write_failure_cause(tmp));
+    if (!ok) {
+      const std::uintmax_t raw = m.total() * m.elemSize();
+      throw IoError("cannot write image '" + path.string() + "'" + write_failure_cause(tmp, raw));
+    }
   });
 }
 

@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -25,6 +26,16 @@ Command add_refine(CLI::App& app);
 Command add_eval(CLI::App& app);
 Command add_benchmark(CLI::App& app);
 Command add_serve(CLI::App& app);
+Command add_doctor(CLI::App& app);
+Command add_report(CLI::App& app);
+Command add_unwrap(CLI::App& app);
+
+// The first argument that is not an option when it names none of `commands` (a mistyped
+// command), else "".
+std::string unknown_command(int argc, char** argv, const std::vector<std::string>& commands);
+// "error: unknown command 'repor'; did you mean 'report'?", then the list of commands.
+std::string unknown_command_message(const std::string& unknown,
+                                    const std::vector<std::string>& commands);
 
 // Registers the options of every command that reads models, into `options`: --allow-external-files
 // (confinement of a model's references to its folder), --max-faces and --max-texture-pixels (the

@@ -1,7 +1,5 @@
 // `elevate3d refine`: the Elevate3D loop on one model (pipeline/refine.hpp) with the run
 // configuration of pipeline/config.hpp.
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -16,6 +14,8 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
+#include "backends/registry.hpp"
+#include "apps/progress.hpp"
 #include "core/error.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
@@ -38,10 +38,12 @@ struct RefineArgs {
   std::optional<std::string> prompt;
   std::optional<std::string> backend;
   std::optional<std::string> endpoint;
+  std::optional<std::string> reference;
   std::optional<int> resolution;
   std::optional<std::string> device;
   std::optional<std::string> method;
   std::optional<int> max_views;
+  std::optional<int> threads;
   std::optional<std::int64_t> export_faces;
   bool texture_only = false;
   bool geometry_only = false;
@@ -55,34 +57,14 @@ struct RefineArgs {
   // Whether any option sets a config value (a resume without any reuses the stored config).
   [[nodiscard]] bool sets_config() const {
     return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint ||
-           resolution || device || method || max_views || export_faces || texture_only ||
-           geometry_only || no_depth_prior;
+           reference || resolution || device || method || max_views || threads || export_faces ||
+           texture_only || geometry_only || no_depth_prior;
   }
 };
 
 std::string default_run_dir(const std::string& output) {
   fs::path p(output);
   return (p.parent_path() / (p.stem().string() + "_run")).string();
-}
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_between(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double>(b - a).count();
-}
-
-std::string format_duration(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  const auto t = static_cast<long>(std::lround(s));
-  if (t >= 3600) return fmt::format("{}h{:02}m", t / 3600, (t / 60) % 60);
-  if (t >= 60) return fmt::format("{}m{:02}s", t / 60, t % 60);
-  return fmt::format("{}s", t);
-}
-
-std::string bar(double fraction, int width = 20) {
-  const int filled = static_cast<int>(std::lround(std::clamp(fraction, 0.0, 1.0) * width));
-  return "[" + std::string(static_cast<std::size_t>(filled), '#') +
-         std::string(static_cast<std::size_t>(width - filled), '-') + "]";
 }
 
 // Progress on stderr. On a terminal: two bars redrawn in place with \r (views: the main schedule's
@@ -93,14 +75,14 @@ std::string bar(double fraction, int width = 20) {
 class Progress {
  public:
   Progress(bool tty, int max_views)
-      : tty_(tty),
+      : status_(tty),
         max_views_(max_views),
         main_total_(static_cast<int>(main_schedule().size())),
         t0_(Clock::now()) {}
 
   void resumed(const std::vector<RefineViewRecord>& done) {
     for (const RefineViewRecord& r : done) count(r);
-    std::fprintf(stderr, "resuming after view %zu (%d refined)\n", done.size(), refined_);
+    status_.line(fmt::format("resuming after view {} ({} refined)", done.size(), refined_));
   }
 
   void view_started(int order, const PlannedView& v) {
@@ -109,11 +91,11 @@ class Progress {
     main_index_ = v.index;
     step_ = steps_ = 0;
     view_t0_ = Clock::now();
-    if (!tty_) {
-      std::fprintf(
-          stderr, "view %d (%s, yaw %.0f, pitch %.0f)\n", order + 1,
-          main_ ? fmt::format("main {}/{}", main_index_ + 1, main_total_).c_str() : "greedy",
-          v.angles.yaw_deg, v.angles.pitch_deg);
+    if (!status_.tty()) {
+      status_.line(fmt::format(
+          "view {} ({}, yaw {:.0f}, pitch {:.0f})", order + 1,
+          main_ ? fmt::format("main {}/{}", main_index_ + 1, main_total_) : std::string("greedy"),
+          v.angles.yaw_deg, v.angles.pitch_deg));
       return;
     }
     draw();
@@ -127,25 +109,20 @@ class Progress {
     }
     step_ = step;
     steps_ = steps;
-    if (tty_) draw();
+    if (status_.tty()) draw();
   }
 
   void view_finished(const RefineViewRecord& r) {
     count(r);
     std::string stages;
     for (const auto& [name, s] : r.seconds) stages += " " + name + " " + fmt::format("{:.1f}", s);
-    clear();
-    std::fprintf(stderr, "view %d %-11s score %.3f |%s s | %.0f s elapsed\n", r.order + 1,
-                 to_string(r.type), r.score, stages.c_str(), seconds_between(t0_, Clock::now()));
-    drawn_ = false;
-    std::fflush(stderr);
+    status_.line(fmt::format("view {} {:<11} score {:.3f} |{} s | {:.0f} s elapsed", r.order + 1,
+                             to_string(r.type), r.score, stages,
+                             seconds_between(t0_, Clock::now())));
   }
 
   // Before the export: no bars left behind.
-  void done() {
-    clear();
-    std::fflush(stderr);
-  }
+  void done() { status_.clear(); }
 
  private:
   void count(const RefineViewRecord& r) {
@@ -163,12 +140,6 @@ class Progress {
     return left;
   }
 
-  void clear() {
-    if (!tty_ || !drawn_) return;
-    std::fputs("\r\033[K\033[1A\r\033[K", stderr);
-    drawn_ = false;
-  }
-
   void draw() {
     const auto now = Clock::now();
     std::string views;
@@ -177,9 +148,9 @@ class Progress {
       const bool capped = max_views_ > 0 && max_views_ < main_total_;
       const double fraction =
           capped ? double(refined_) / max_views_ : double(main_index_) / main_total_;
-      views =
-          fmt::format("views {} view {} (main {}/{}{})", bar(fraction), order_ + 1, main_index_ + 1,
-                      main_total_, capped ? fmt::format(", max {}", max_views_) : std::string());
+      views = fmt::format("views {} view {} (main {}/{}{})", progress_bar(fraction), order_ + 1,
+                          main_index_ + 1, main_total_,
+                          capped ? fmt::format(", max {}", max_views_) : std::string());
       if (refined_ > 0) {
         const double mean = refined_seconds_ / refined_;
         const double eta =
@@ -187,9 +158,9 @@ class Progress {
         views += "  ETA " + format_duration(eta);
       }
     } else {
-      views = fmt::format("views {} view {} (greedy)", bar(1.0), order_ + 1);
+      views = fmt::format("views {} view {} (greedy)", progress_bar(1.0), order_ + 1);
     }
-    std::string steps = "steps " + bar(steps_ > 0 ? double(step_) / steps_ : 0.0);
+    std::string steps = "steps " + progress_bar(steps_ > 0 ? double(step_) / steps_ : 0.0);
     if (steps_ > 0) {
       steps += fmt::format(" sampler {}/{}", step_, steps_);
       if (step_ < steps_ && step_ > first_step_) {
@@ -201,13 +172,10 @@ class Progress {
     } else {
       steps += " planning and rendering";
     }
-    clear();
-    std::fprintf(stderr, "%s\n%s", views.c_str(), steps.c_str());
-    drawn_ = true;
-    std::fflush(stderr);
+    status_.show({views, steps});
   }
 
-  bool tty_;
+  StatusLines status_;
   int max_views_;
   int main_total_;
   Clock::time_point t0_, view_t0_, step_t0_;
@@ -217,7 +185,6 @@ class Progress {
   int step_ = 0, steps_ = 0, first_step_ = 0;
   int refined_ = 0;
   double refined_seconds_ = 0.0;
-  bool drawn_ = false;
 };
 
 // The folder `path` will be written in must exist and take a file: checked before the long run.
@@ -246,10 +213,12 @@ RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) 
   if (args.prompt) config.run.prompt = *args.prompt;
   if (args.backend) set_config_value(config, "run.backend", *args.backend);
   if (args.endpoint) set_config_value(config, "run.endpoint", *args.endpoint);
+  if (args.reference) set_config_value(config, "run.reference", *args.reference);
   if (args.resolution) set_config_value(config, "run.resolution", std::to_string(*args.resolution));
   if (args.device) config.run.device = *args.device;
   if (args.method) set_config_value(config, "run.method", *args.method);
   if (args.max_views) set_config_value(config, "run.max_views", std::to_string(*args.max_views));
+  if (args.threads) set_config_value(config, "run.threads", std::to_string(*args.threads));
   if (args.export_faces) {
     set_config_value(config, "export.faces", std::to_string(*args.export_faces));
   }
@@ -283,7 +252,7 @@ void run_refine(const RefineArgs& args) {
   for (const auto& w : report.warnings) spdlog::warn("{}", w);
 
   const auto t0 = Clock::now();
-  const bool tty = isatty(STDERR_FILENO) != 0;
+  const bool tty = stderr_is_terminal();
   Progress progress(tty, config.run.max_views);
   RefineCallbacks cb;
   if (!args.quiet) {
@@ -340,14 +309,21 @@ Command add_refine(CLI::App& app) {
       ->take_all();
   app.add_option("--seed", args->seed, "Seed of every random draw (run.seed)");
   app.add_option("--prompt", args->prompt, "Object description (run.prompt)");
-  app.add_option("--backend", args->backend, "Model backend (run.backend): builtin | remote");
+  app.add_option("--backend", args->backend,
+                 "Model backend (run.backend): " + backend_choices() +
+                     " (identity and reference measure the loop itself)");
   app.add_option("--endpoint", args->endpoint,
                  "Server of the remote backend, e.g. http://127.0.0.1:8000 (run.endpoint)");
+  app.add_option("--reference", args->reference,
+                 "The high-quality model the reference backend targets (run.reference)");
   app.add_option("--resolution", args->resolution,
                  "Pixels per view (run.resolution; builtin default 512, the paper 1024)");
   app.add_option("--device", args->device, "Reserved for served backends (run.device)");
   app.add_option("--method", args->method, "hfs | sdedit | nc-sdedit (run.method)");
   app.add_option("--max-views", args->max_views, "Stop after N refined views (run.max_views)");
+  app.add_option("--threads", args->threads,
+                 "Threads for the whole run (run.threads; 0: all cores); the result is the same "
+                 "for any count");
   app.add_option("--export-faces", args->export_faces, "Faces of the exported mesh (export.faces)");
   app.add_flag("--texture-only", args->texture_only,
                "No geometry step; keep the input's UVs, topology and materials");

@@ -25,6 +25,13 @@ target_link_libraries(bench_fusion PRIVATE
   elevate3d_options elevate3d_geometry elevate3d_render elevate3d_io OpenMP::OpenMP_CXX)
 target_compile_definitions(bench_fusion PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
 
+# Fusion by residual displacement (geometry/displacement.hpp): a degraded spot asked for the
+# original's normals, per view of the main schedule, seconds per sub-stage.
+add_executable(bench_displacement displacement.cpp)
+target_link_libraries(bench_displacement PRIVATE
+  elevate3d_options elevate3d_geometry elevate3d_render elevate3d_eval elevate3d_io OpenMP::OpenMP_CXX)
+target_compile_definitions(bench_displacement PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+
 # UV atlas (texture/atlas.hpp): charts, LSCM, packing on 100k and 1M faces.
 add_executable(bench_atlas atlas.cpp)
 target_link_libraries(bench_atlas PRIVATE
@@ -40,4 +47,9 @@ target_compile_definitions(bench_refine PRIVATE E3D_EXAMPLES_DIR="${PROJECT_SOUR
 # and binary, and the protocol's share of a built-in sampler run.
 add_executable(bench_remote remote.cpp)
 target_link_libraries(bench_remote PRIVATE
-  elevate3d_options elevate3d_serve PkgConfig::HTTPLIB Threads::Threads)
+  elevate3d_options elevate3d_serve elevate3d_backends PkgConfig::HTTPLIB Threads::Threads)
+
+# Textured tori of 1M and 5M faces for timing `elevate3d unwrap` against other atlas tools
+# (issue 18; the timings are of the command itself, see bench/RESULTS.md "unwrap").
+add_executable(bench_unwrap_meshes unwrap_meshes.cpp)
+target_link_libraries(bench_unwrap_meshes PRIVATE elevate3d_options elevate3d_io elevate3d_core)

@@ -5,6 +5,7 @@ add_library(elevate3d_core STATIC
   image.cpp
   image_header.cpp
   image_io.cpp
+  image_ops.cpp
   mesh.cpp
   mesh_check.cpp
   mesh_stats.cpp

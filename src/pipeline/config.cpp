@@ -12,6 +12,7 @@
 #include <sstream>
 #include <type_traits>
 
+#include "backends/registry.hpp"
 #include "core/error.hpp"
 
 namespace e3d {
@@ -167,13 +168,18 @@ std::vector<Entry> make_entries() {
   std::vector<Entry> t;
   // ---- run
   t.push_back(choice_entry(
-      "run.backend", [](Config & c) -> auto& { return c.run.backend; }, {"builtin", "remote"},
-      "model backend (DESIGN.md section 8): builtin needs no weights; remote "
-      "calls an Open Inference Protocol server at run.endpoint"));
+      "run.backend", [](Config & c) -> auto& { return c.run.backend; }, backend_names(),
+      "model backend (DESIGN.md section 8): builtin needs no weights; remote calls an Open "
+      "Inference Protocol server at run.endpoint; identity (the models say \"no change\") and "
+      "reference (the target is run.reference's render) measure the loop (issue 15)"));
   t.push_back(string_entry(
       "run.endpoint", [](Config & c) -> auto& { return c.run.endpoint; },
       "remote backend: server URL, e.g. http://127.0.0.1:8000 (elevate3d "
       "serve, deploy/flux-worker, Triton)"));
+  t.push_back(string_entry(
+      "run.reference", [](Config & c) -> auto& { return c.run.reference; },
+      "reference backend: the high-quality model whose renders and normals are the target, "
+      "placed in the input's frame"));
   t.push_back(int_entry(
       "run.seed", [](Config & c) -> auto& { return c.run.seed; }, 0,
       std::numeric_limits<std::int64_t>::max(),
@@ -203,6 +209,9 @@ std::vector<Entry> make_entries() {
   t.push_back(int_entry(
       "run.max_views", [](Config & c) -> auto& { return c.run.max_views; }, 0, kIntMax,
       "stop after this many refined views; 0: when the planner stops"));
+  t.push_back(int_entry(
+      "run.threads", [](Config & c) -> auto& { return c.run.threads; }, 0, 1024,
+      "OpenMP threads for the whole run (0: all cores); the result is the same for any count"));
   // ---- remote (issue 8; models/remote/contract.hpp): model names, timeouts, retries, token
   t.push_back(string_entry(
       "remote.vae_encode", [](Config & c) -> auto& { return c.remote.vae_encode; },
@@ -310,7 +319,7 @@ std::vector<Entry> make_entries() {
       [](const std::string& v) { return parse_bool("sampler.time_shift", v); },
       [](bool v) { return std::string(v ? "true" : "false"); },
       "FLUX's resolution-dependent time shift (builtin: off)"));
-  // ---- builtin (the built-in backend's patch prior; models/patch_prior.hpp, registry.hpp)
+  // ---- builtin (the built-in backend's patch prior; models/patch_prior.hpp, builtin_prior.hpp)
   t.push_back(choice_entry(
       "builtin.patch_aggregation", [](Config & c) -> auto& { return c.builtin.patch_aggregation; },
       {"average", "tent", "centre"},
@@ -373,6 +382,32 @@ std::vector<Entry> make_entries() {
       "geometry.filter_erosion", [](Config & c) -> auto& { return c.geometry.filter_erosion; }, 1,
       99, "reliability filter: erosion side, odd (3)"));
   // ---- fusion (DESIGN.md section 6)
+  t.push_back(choice_entry(
+      "fusion.method", [](Config & c) -> auto& { return c.fusion.method; },
+      {"displacement", "poisson"},
+      "displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the "
+      "paper's whole-mesh screened Poisson (the keys below it)"));
+  t.push_back(float_entry(
+      "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.min_cosine; }, 0.0, 1.0,
+      "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));
+  t.push_back(int_entry(
+      "fusion.margin_pixels", [](Config & c) -> auto& { return c.fusion.margin_pixels; }, 0, 256,
+      "displacement: the change region keeps this far from silhouettes and depth steps (3)"));
+  t.push_back(int_entry(
+      "fusion.feather_pixels", [](Config & c) -> auto& { return c.fusion.feather_pixels; }, 0, 256,
+      "displacement: width of the feather across the change region's border (4)"));
+  t.push_back(float_entry(
+      "fusion.epsilon", [](Config & c) -> auto& { return c.fusion.epsilon; }, 0.0, 1e3,
+      "displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)"));
+  t.push_back(float_entry(
+      "fusion.max_edge_pixels", [](Config & c) -> auto& { return c.fusion.max_edge_pixels; }, 0.25,
+      1e4, "displacement: subdivide until projected edges are at most this long (2)"));
+  t.push_back(int_entry(
+      "fusion.max_faces", [](Config & c) -> auto& { return c.fusion.max_faces; }, 4, 500'000'000,
+      "displacement: cap of the refined mesh's faces (2M; the log says when it bites)"));
+  t.push_back(float_entry(
+      "fusion.phong_shape", [](Config & c) -> auto& { return c.fusion.phong_shape; }, 0.0, 1.0,
+      "displacement: new midpoints on the Phong surface of the normals (0: on the facets)"));
   t.push_back(float_entry(
       "fusion.frontal_cosine", [](Config & c) -> auto& { return c.fusion.frontal_cosine; }, 0.0,
       1.0, "faces seen with |n·d| at least this are replaced (0.1)"));
@@ -411,6 +446,10 @@ std::vector<Entry> make_entries() {
       [](Config & c) -> auto& { return c.texture.depth_tolerance_pixels; }, 0.0, 1e4,
       "projection occlusion tolerance in pixels of the view"));
   // ---- export (DESIGN.md section 7)
+  t.push_back(bool_entry(
+      "export.keep_uvs", [](Config & c) -> auto& { return c.output.keep_uvs; },
+      "displacement fusion: export the input's UV layout and materials, textures re-baked at "
+      "their sizes (false: a new atlas)"));
   t.push_back(int_entry(
       "export.faces", [](Config & c) -> auto& { return c.output.faces; }, 4, 100'000'000,
       "decimate the result to at most this many faces (100k)"));
@@ -604,6 +643,11 @@ RemoteOptions remote_options(const RefineConfig& c) {
 void validate_config(const RefineConfig& c) {
   if (c.run.backend == "remote" && c.run.endpoint.empty()) {
     throw InputError("config: run.backend = remote needs run.endpoint (http://HOST:PORT)");
+  }
+  if (c.run.backend == "reference" && c.run.reference.empty()) {
+    throw InputError(
+        "config: run.backend = reference needs run.reference (the high-quality model, "
+        "--reference FILE)");
   }
   if (c.run.texture_only && c.run.geometry_only) {
     throw InputError("config: run.texture_only and run.geometry_only exclude each other");

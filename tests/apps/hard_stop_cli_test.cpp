@@ -290,7 +290,6 @@ TEST_F(HardStops, KilledInTheBakeAndWhileWritingOutputsGivesTheSameResults) {
 TEST_F(HardStops, FullDiskAtEachOutputStageFailsCleanlyAndResumes) {
   const std::uintmax_t glb = ref_size("out.glb");
   const std::uintmax_t summary = ref_size("out_run/summary.png");
-  ASSERT_LT(glb, summary) << "the summary stage's limit needs summary.png larger than the model";
   struct Stage {
     const char* name;
     std::string file;             // the path the message must name, below the trial folder
@@ -308,9 +307,10 @@ TEST_F(HardStops, FullDiskAtEachOutputStageFailsCleanlyAndResumes) {
       {"refined", "out_run/refined.glb", RLIM_INFINITY,
        [](const fs::path& d) { return views_listed(d / "out_run") == 2; },
        static_cast<rlim_t>(glb - 1)},
+      // Once refined.glb is in place: summary.png's eight renders come before its write.
       {"summary", "out_run/summary.png", RLIM_INFINITY,
-       [](const fs::path& d) { return views_listed(d / "out_run") == 2; },
-       static_cast<rlim_t>(glb)},
+       [](const fs::path& d) { return fs::exists(d / "out_run" / "refined.glb"); },
+       static_cast<rlim_t>(summary - 1)},
       {"model", "out.glb", RLIM_INFINITY,
        [](const fs::path& d) { return fs::exists(d / "out_run" / "summary.png"); },
        static_cast<rlim_t>(glb - 1)},

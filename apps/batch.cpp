@@ -42,6 +42,7 @@ BatchOptions batch_options(const BatchArgs& args, bool benchmark) {
   options.refine_missing = !args.no_refine;
   options.timeout_per_object_s = args.timeout_per_object;
   if (!args.variants.empty()) options.variants = parse_variants(args.variants);
+  options.read = args.read;
   return options;
 }
 
@@ -224,6 +225,12 @@ void add_batch_options(CLI::App& app, BatchArgs& args, bool benchmark) {
   app.add_option("--object", args.object,
                  "Do this one object (by id), in this process: what each object's child "
                  "process runs");
+  // Benchmarks (and --evaluate) degrade each object: the simplifier's limit; refines the refine's.
+  args.read.limits.max_faces = benchmark ? kSimplifyMaxFaces : kRefineMaxFaces;
+  add_read_options(app, args.read,
+                   benchmark ? "degrading an object takes about 3.4 GB per million faces"
+                             : "the refine's limit; --evaluate degrades, about 3.4 GB per million "
+                               "faces");
 }
 
 Command add_batch(CLI::App& app, const std::vector<std::string>& argv) {

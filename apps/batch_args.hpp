@@ -36,6 +36,7 @@ struct BatchArgs {
   std::string merge;              // batch --merge OUT
   std::string report;             // batch --merge: also write the report page here
   std::vector<std::string> argv;  // the whole command line, for the child processes
+  ReadOptions read;               // --allow-external-files, --max-faces, --max-texture-pixels
 };
 
 // Registers the options both commands have (the manifest / assets positional, -o, variants,

@@ -25,6 +25,7 @@ struct UnwrapArgs {
   std::string output;
   UnwrapOptions options;
   bool quiet = false;
+  ReadOptions read;
 };
 
 // The steps' shares of the run time, for the ETA: on the 1M-face bench torus with a 4096² texture
@@ -93,7 +94,7 @@ void run_unwrap(const UnwrapArgs& args) {
   UnwrapStats stats;
   try {
     progress.step("read");
-    const Mesh mesh = read_mesh(args.input);
+    const Mesh mesh = read_mesh(args.input, nullptr, args.read);
     const Mesh out = unwrap_mesh(mesh, options, &stats);
     progress.step("write");
     write_mesh(args.output, out);
@@ -123,6 +124,7 @@ Command add_unwrap(CLI::App& app) {
       ->capture_default_str();
   app.add_option("--gutter", o.gutter, "Texels between charts")->capture_default_str();
   app.add_flag("--quiet", args->quiet, "No progress output");
+  add_read_options(app, args->read);
   return [args] { run_unwrap(*args); };
 }
 

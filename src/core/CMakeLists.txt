@@ -3,6 +3,7 @@ add_library(elevate3d_core STATIC
   camera.cpp
   contact_sheet.cpp
   image.cpp
+  image_header.cpp
   image_io.cpp
   image_ops.cpp
   mesh.cpp

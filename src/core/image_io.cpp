@@ -1,7 +1,14 @@
 #include "core/image_io.hpp"
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <mutex>
 #include <string>
 
@@ -11,6 +18,7 @@
 
 #include "core/atomic_write.hpp"
 #include "core/error.hpp"
+#include "core/image_header.hpp"
 
 namespace e3d {
 
@@ -71,6 +79,54 @@ cv::Mat encodable_mat(const Image& image, int cv_depth) {
   return out;
 }
 
+// Writes `bytes` to `tmp`; the IoError names `target` and the system's reason.
+void write_bytes(const fs::path& tmp, const std::vector<std::uint8_t>& bytes,
+                 const fs::path& target) {
+  const auto fail = [&] {
+    return IoError("cannot write image '" + target.string() + "': " + std::strerror(errno));
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw fail();
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      if (n == 0) errno = EIO;
+      const IoError e = fail();
+      ::close(fd);
+      throw e;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (::close(fd) != 0) throw fail();
+}
+
+// OpenEXR writes through its own stream and imwrite reports only that it failed (errno is gone by
+// then, and OpenCV has removed the partial file): the likely cause, from the file size limit
+// against what the file could need (`raw_bytes`, its uncompressed pixels) and the free space, or
+// nothing.
+std::string write_failure_cause(const fs::path& tmp, std::uintmax_t raw_bytes) {
+  std::error_code ec;
+  std::uintmax_t written = fs::file_size(tmp, ec);
+  if (ec) written = raw_bytes;
+  rlimit limit{};
+  if (::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
+      written + 65536 >= limit.rlim_cur) {
+    return ": " + std::string(std::strerror(EFBIG)) + " (the file size limit, ulimit -f, is " +
+           std::to_string(limit.rlim_cur) + " bytes)";
+  }
+  struct statvfs fs_info {};
+  const fs::path dir = tmp.parent_path().empty() ? fs::path(".") : tmp.parent_path();
+  if (::statvfs(dir.c_str(), &fs_info) == 0 &&
+      static_cast<std::uintmax_t>(fs_info.f_bavail) * fs_info.f_frsize < (1u << 20)) {
+    return ": " + std::string(std::strerror(ENOSPC)) + " (" +
+           std::to_string(static_cast<std::uintmax_t>(fs_info.f_bavail) * fs_info.f_frsize) +
+           " bytes free)";
+  }
+  return "";
+}
+
 }  // namespace
 
 Image read_image(const fs::path& path) {
@@ -95,6 +151,23 @@ Image read_image(const fs::path& path) {
 Image decode_image(std::span<const std::uint8_t> bytes, const std::string& what) {
   configure_opencv_codecs();
   if (bytes.empty()) throw InputError(what + ": image data is empty");
+  // OpenCV checks its own limit too, but only for the decoders that report a size first.
+  if (const auto h = read_image_header(bytes)) {
+    const std::string declared = "the " + h->format + " header declares " +
+                                 std::to_string(h->width) + "x" + std::to_string(h->height) +
+                                 " pixels";
+    if (static_cast<std::size_t>(h->width) * static_cast<std::size_t>(h->height) >
+        Image::kMaxPixels) {
+      throw InputError(what + ": " + declared + ", more than the " +
+                       std::to_string(Image::kMaxPixels) +
+                       " an image may have; the file is corrupt or hostile");
+    }
+    if (declares_more_than_it_holds(*h, bytes.size())) {
+      throw InputError(what + ": " + declared + ", more than " + std::to_string(bytes.size()) +
+                       " bytes of " + h->format +
+                       " can hold; the file is truncated or its header lies");
+    }
+  }
   cv::Mat decoded;
   try {
     const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,
@@ -125,6 +198,20 @@ void write_image(const fs::path& path, const Image& image, BitDepth depth) {
                      "' (use .png, .jpg or .exr)");
   }
   const cv::Mat m = encodable_mat(image, cv_depth);
+  if (ext != ".exr") {
+    // Encoded in memory and written here, so that a full disk's error (errno) reaches the
+    // message; imwrite reports only that libpng or libjpeg failed.
+    std::vector<std::uint8_t> bytes;
+    bool ok = false;
+    try {
+      ok = cv::imencode(ext, m, bytes);
+    } catch (const cv::Exception& e) {
+      throw IoError("cannot encode image '" + path.string() + "': " + e.what());
+    }
+    if (!ok) throw IoError("cannot encode image '" + path.string() + "'");
+    write_atomically(path, [&](const fs::path& tmp) { write_bytes(tmp, bytes, path); });
+    return;
+  }
   write_atomically(path, [&](const fs::path& tmp) {
     bool ok = false;
     try {
@@ -132,7 +219,10 @@ void write_image(const fs::path& path, const Image& image, BitDepth depth) {
     } catch (const cv::Exception& e) {
       throw IoError("cannot write image '" + path.string() + "': " + e.what());
     }
-    if (!ok) throw IoError("cannot write image '" + path.string() + "'");
+    if (!ok) {
+      const std::uintmax_t raw = m.total() * m.elemSize();
+      throw IoError("cannot write image '" + path.string() + "'" + write_failure_cause(tmp, raw));
+    }
   });
 }
 

@@ -1,6 +1,9 @@
 add_library(elevate3d_io STATIC
   mesh_io.cpp
   gltf_read.cpp
+  gltf_accessors.cpp
+  gltf_scene.cpp
+  model_folder.cpp
   gltf_write.cpp
   obj_io.cpp
   ply_read.cpp

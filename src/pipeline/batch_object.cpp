@@ -223,7 +223,7 @@ class ObjectRun {
   const Mesh& hq() {
     if (!hq_) {
       log("", "loading " + plan_.object.path.string());
-      hq_ = std::make_unique<Mesh>(read_mesh(plan_.object.path));
+      hq_ = std::make_unique<Mesh>(read_mesh(plan_.object.path, nullptr, options_.read));
     }
     return *hq_;
   }
@@ -231,7 +231,7 @@ class ObjectRun {
   // The mesh the variants refine: the degraded copy, or the object itself.
   const Mesh& refine_input() {
     if (!options_.evaluate) return hq();
-    if (!lq_) lq_ = std::make_unique<Mesh>(read_mesh(paths_.lq));
+    if (!lq_) lq_ = std::make_unique<Mesh>(read_mesh(paths_.lq, nullptr, options_.read));
     return *lq_;
   }
   const Mesh& lq() { return refine_input(); }
@@ -449,7 +449,8 @@ class ObjectRun {
     for (const std::string& name : pending) {
       if (name == kLq) continue;
       try {
-        models.push_back({name, read_mesh(paths_.refined(name)), refine_seconds(name)});
+        models.push_back(
+            {name, read_mesh(paths_.refined(name), nullptr, options_.read), refine_seconds(name)});
       } catch (const std::exception& e) {
         fail(name, "evaluate", e.what());
       }
@@ -503,7 +504,8 @@ class ObjectRun {
                            const std::vector<std::string>& names) {
     for (const std::string& name : names) {
       try {
-        const EvalModel model{name, read_mesh(paths_.refined(name)), refine_seconds(name)};
+        const EvalModel model{name, read_mesh(paths_.refined(name), nullptr, options_.read),
+                              refine_seconds(name)};
         log(name, "evaluating against LQ (the input it was given)");
         const EvalReport report = evaluate_models(lq(), {model}, options_.eval);
         if (options_.write_eval_reports) {

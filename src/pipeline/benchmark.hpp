@@ -36,6 +36,7 @@
 
 #include "eval/degrade.hpp"
 #include "eval/evaluate.hpp"
+#include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
 
 namespace e3d {
@@ -116,6 +117,9 @@ struct BatchOptions {
   // The file an object run in this process reports its progress to (what a child writes and its
   // parent reads, to show and to record where a stopped child was); empty: none.
   std::filesystem::path progress_file;
+  // How the objects (and the LQ and refined models the batch writes) are read: confinement of
+  // their references, size limits (io/mesh_io.hpp).
+  ReadOptions read;
 };
 
 using BenchmarkOptions = BatchOptions;

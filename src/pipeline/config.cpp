@@ -541,11 +541,21 @@ RefineConfig parse_config_yaml(const std::string& text, RefineConfig base) {
   if (!root || root.IsNull()) return base;
   if (!root.IsMap()) throw InputError("config YAML: the top level must be a map of sections");
   for (const auto& section : root) {
+    // A complex key ("? a: b") is a map or a list, which as<std::string> would throw on.
+    if (!section.first.IsScalar()) {
+      throw InputError("config YAML: section names must be plain names (a complex key at line " +
+                       std::to_string(section.first.Mark().line + 1) + ")");
+    }
     const std::string name = section.first.as<std::string>();
     if (!section.second.IsMap()) {
       throw InputError("config YAML: section '" + name + "' must be a map of keys");
     }
     for (const auto& kv : section.second) {
+      if (!kv.first.IsScalar()) {
+        throw InputError("config YAML: the keys of section '" + name +
+                         "' must be plain names (a complex key at line " +
+                         std::to_string(kv.first.Mark().line + 1) + ")");
+      }
       const std::string key = name + "." + kv.first.as<std::string>();
       if (!kv.second.IsScalar() && !kv.second.IsNull()) {
         throw InputError("config key '" + key + "' must have a single value");
@@ -583,11 +593,22 @@ std::string config_to_yaml(const RefineConfig& config) {
     const std::string name = e.info.key.substr(section.size() + 1);
     std::string value = e.get(config);
     if (e.info.type == "string") {
-      // Quote strings so that YAML keeps them as text (an empty prompt, "yes", "1").
+      // Quote strings so that YAML keeps them as text (an empty prompt, "yes", "1"), with
+      // control characters escaped: a raw line break would be folded into a space on reading.
       std::string q = "\"";
       for (const char ch : value) {
-        if (ch == '"' || ch == '\\') q += '\\';
-        q += ch;
+        const auto u = static_cast<unsigned char>(ch);
+        if (ch == '"' || ch == '\\') {
+          q += '\\';
+          q += ch;
+        } else if (u < 0x20 || u == 0x7F) {
+          constexpr char kHex[] = "0123456789abcdef";
+          q += "\\x";
+          q += kHex[u >> 4];
+          q += kHex[u & 15];
+        } else {
+          q += ch;
+        }
       }
       value = q + "\"";
     }

@@ -1,5 +1,5 @@
 # End-to-end tests of the command-line tool: run the real binary, check exit codes and outputs.
-e3d_add_test(test_cli SOURCES cli_test.cpp LIBS elevate3d_io elevate3d_core)
+e3d_add_test(test_cli SOURCES cli_test.cpp read_options_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_cli elevate3d)
 # `elevate3d enhance` end to end, at 32×32 and a few steps.
@@ -41,3 +41,8 @@ add_dependencies(test_unwrap_cli elevate3d)
 e3d_add_test(test_batch_cli SOURCES batch_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_batch_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_batch_cli elevate3d)
+# SIGKILL inside fusion, the bake and the output writes, and a full disk (RLIMIT_FSIZE) at each
+# output stage, then --resume: the same bytes (issue 20; the full trials: scripts/hard-stop-trials).
+e3d_add_test(test_hard_stops_cli SOURCES hard_stop_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(test_hard_stops_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_hard_stops_cli elevate3d)

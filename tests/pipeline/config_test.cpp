@@ -91,6 +91,36 @@ TEST(Config, YamlRoundTripKeepsEveryValue) {
   EXPECT_EQ(back.geometry.blend, "rnm");
 }
 
+// Found by the config fuzzer (tests/fuzz_corpus/config/crash-*): a double-quoted YAML string
+// over several lines holds line breaks, which config_to_yaml wrote raw, so that reading the
+// written file folded them into spaces and a resumed run's config no longer matched its
+// config.yaml. Control characters are now escaped.
+TEST(Config, StringsWithControlCharactersReadBackUnchanged) {
+  RefineConfig c = parse_config_yaml("run:\n  prompt: \"two\n\n  lines\\tand a tab\"\n");
+  EXPECT_EQ(c.run.prompt, "two\nlines\tand a tab");
+  c.remote.token_env = std::string("a\rb\x01c\x7f\\\"d\n", 11);
+  const std::string yaml = config_to_yaml(c);
+  const RefineConfig back = parse_config_yaml(yaml);
+  EXPECT_EQ(back.run.prompt, c.run.prompt);
+  EXPECT_EQ(back.remote.token_env, c.remote.token_env);
+  EXPECT_EQ(config_to_yaml(back), yaml);
+}
+
+// Found by fuzz_config: a complex key ("? resolution: 118", a map as a key) threw yaml-cpp's
+// bad conversion out of the parser, which the CLI reports as an internal error (exit 2).
+TEST(Config, ComplexKeysAreInputErrors) {
+  for (const char* yaml : {"run:\n  seed: 7\n? resolution: 118\n", "? [a, b]\n: {seed: 1}\n",
+                           "run:\n  ? {a: 1}\n  : 2\n"}) {
+    try {
+      [[maybe_unused]] const RefineConfig c = parse_config_yaml(yaml);
+      ADD_FAILURE() << "accepted " << yaml;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("plain names"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("line "), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Config, PartialFileKeepsOtherValues) {
   const RefineConfig c = parse_config_yaml("views:\n  tau: 0.25\nfusion:\n  octree_depth: 8\n");
   EXPECT_DOUBLE_EQ(c.views.tau, 0.25);

@@ -18,6 +18,7 @@ target_link_libraries(elevate3d_geometry PRIVATE opencv_core opencv_imgproc)
 # Regularized bilateral normal integration (DESIGN.md section 6): OpenMP for the matrix-free CG.
 target_sources(elevate3d_geometry PRIVATE
   bini.cpp
+  bini_multigrid.cpp
 )
 target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)
 # Fusion by screened Poisson (DESIGN.md section 6): Open3D's reconstruction, Embree-backed

@@ -1,0 +1,40 @@
+#pragma once
+// The multigrid preconditioner of integrate_bini (BiniPreconditioner::kMultigrid) and the CG that
+// uses it. Internal to geometry/bini.cpp; see bini_system.hpp.
+
+#include <memory>
+#include <vector>
+
+#include "geometry/bini_system.hpp"
+
+namespace e3d::bini_detail {
+
+// Unsmoothed-aggregation multigrid on the pixel grid, as a CG preconditioner: level l + 1
+// aggregates 2×2 cells of level l (piecewise-constant prolongation P), and its operator is the
+// Galerkin P^T A P, which is again a weighted 4-neighbour graph Laplacian plus a diagonal: the
+// edge weights crossing between two aggregates add up, those inside one cancel, λ adds up.
+// Level 0 is the compact foreground system; coarser levels are dense grids (empty cells have
+// diagonal 0 and stay 0). V-cycle: 1 damped-Jacobi sweep (ω = 0.8) before and after, 40 on the
+// coarsest level; symmetric, so CG can use it.
+class MgSolver {
+ public:
+  MgSolver(const Grid& g, int threads);
+  ~MgSolver();
+  MgSolver(const MgSolver&) = delete;
+  MgSolver& operator=(const MgSolver&) = delete;
+  // Builds the coarse operators from the fine system (call after the weights change).
+  void setup(const System& s);
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z.
+  double precondition(const System& s, const double* r, double* z, Padded& work);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// CG preconditioned with the multigrid V-cycle, from the given x, stopping at
+// ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s).
+int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
+                std::vector<double>& x, double tol, int max_iterations, int nt);
+
+}  // namespace e3d::bini_detail

@@ -1,0 +1,95 @@
+#pragma once
+// Internals of integrate_bini (geometry/bini.hpp), shared by bini.cpp (the reweighting loop, the
+// Jacobi and incomplete-Cholesky solvers) and bini_multigrid.cpp (the multigrid preconditioner):
+// the pixel-grid system and its matrix-free operator. Not part of the library's interface.
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace e3d::bini_detail {
+
+using Index = std::int32_t;
+
+// Below this many unknowns the loops run on one thread: an OpenMP barrier per loop costs more
+// than the loop, badly so when the cores are shared with other work (spinning threads).
+constexpr Index kParallelMin = 32768;
+
+// The pixel-grid system: foreground pixels in row-major order, index i. Left and right
+// neighbours are i − 1 and i + 1 when present (vectors are padded by one element at each end so
+// that the stencil needs no branch); up and down are explicit (self when missing, with weight 0).
+struct Grid {
+  int height = 0;
+  int width = 0;
+  Index n = 0;
+  std::vector<Index> pixel;  // i → y·W + x
+  std::vector<Index> up, down;
+  std::vector<std::uint8_t> has_left, has_right, has_up, has_down;
+  std::vector<Index> component;  // 4-connected component label
+};
+
+// Padded vector: data()[-1] and data()[n] exist and stay 0.
+struct Padded {
+  std::vector<double> storage;
+  explicit Padded(Index n) : storage(static_cast<std::size_t>(n) + 2, 0.0) {}
+  double* data() { return storage.data() + 1; }
+  [[nodiscard]] const double* data() const { return storage.data() + 1; }
+};
+
+// The matrix entries are stored in single precision: the CG loops are bound by memory traffic,
+// and rounding the weights (sigmoids in (0, 1)) to 24 bits changes the system by ~1e−7 relative,
+// far below the 1e−3 CG tolerance. Vectors, targets and the energy stay in double.
+struct System {
+  // Edge to the right neighbour and to the one below: weight (and, in gr/gd, weighted target).
+  std::vector<float> wr, wd;
+  std::vector<double> gr, gd;
+  // Copies of the left and up edge weights of each pixel (wl[i] = wr[i − 1], wu[i] = wd[up[i]]).
+  std::vector<float> wl, wu;
+  std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
+  std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
+  std::vector<float> lambda_f;       // λ for the matrix-free operator
+};
+
+// q = A p, returns p · q. Written as Σ_j w_ij (p_i − p_j) + λ_i p_i rather than with a stored
+// diagonal, so that A keeps the graph Laplacian's exact null space (constants, where λ = 0) with
+// single-precision weights: a rounded diagonal could make A slightly indefinite.
+// Raw pointers to the operator's arrays, so that the stencil loops do not reload them through the
+// vectors (the compiler cannot rule out that the written vector aliases them).
+struct Stencil {
+  const float* wr;
+  const float* wl;
+  const float* wd;
+  const float* wu;
+  const float* lam;
+  const Index* up;
+  const Index* down;
+  Stencil(const Grid& g, const System& s)
+      : wr(s.wr.data()),
+        wl(s.wl.data()),
+        wd(s.wd.data()),
+        wu(s.wu.data()),
+        lam(s.lambda_f.data()),
+        up(g.up.data()),
+        down(g.down.data()) {}
+  // (A p)_i.
+  [[nodiscard]] double at(const double* p, Index i) const {
+    const double pi = p[i];
+    return static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wl[i] * (pi - p[i - 1]) +
+           wd[i] * (pi - p[down[i]]) + wu[i] * (pi - p[up[i]]);
+  }
+};
+
+inline double apply(const Grid& g, const System& s, const double* p, double* q, int nt) {
+  const Index n = g.n;
+  const Stencil a(g, s);
+  double pq = 0.0;
+#pragma omp parallel for schedule(static) reduction(+ : pq) if (n >= kParallelMin) num_threads(nt)
+  for (Index i = 0; i < n; ++i) {
+    const double v = a.at(p, i);
+    q[i] = v;
+    pq += p[i] * v;
+  }
+  return pq;
+}
+
+}  // namespace e3d::bini_detail

@@ -4,6 +4,7 @@
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -19,6 +20,7 @@ namespace e3d {
 namespace {
 
 using bini_detail::apply;
+using bini_detail::block_sums;
 using bini_detail::Grid;
 using bini_detail::Index;
 using bini_detail::kParallelMin;
@@ -64,19 +66,19 @@ CgOutcome solve_cg(const Grid& g, const System& s, const std::vector<double>& b,
   Padded xp(n);
   std::copy(x.begin(), x.end(), xp.data());
   apply(g, s, xp.data(), q.data(), nt);
-  double bb = 0.0;
-  double rr = 0.0;
-  double rz = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : bb, rr, rz) if (n >= kParallelMin) num_threads(nt)
-  for (Index i = 0; i < n; ++i) {
-    const double ri = b[static_cast<std::size_t>(i)] - q[static_cast<std::size_t>(i)];
-    r[static_cast<std::size_t>(i)] = ri;
+  const auto start = block_sums<3>(n, nt, [&](Index i, std::array<double, 3>& acc) {
+    const auto ui = static_cast<std::size_t>(i);
+    const double ri = b[ui] - q[ui];
+    r[ui] = ri;
     const double zi = inv[i] * ri;
     pp[i] = zi;
-    bb += b[static_cast<std::size_t>(i)] * b[static_cast<std::size_t>(i)];
-    rr += ri * ri;
-    rz += ri * zi;
-  }
+    acc[0] += b[ui] * b[ui];
+    acc[1] += ri * ri;
+    acc[2] += ri * zi;
+  });
+  const double bb = start[0];
+  double rr = start[1];
+  double rz = start[2];
   if (!std::isfinite(rr) || !std::isfinite(bb)) {
     throw SolverError("integrate_bini: CG met non-finite values in the right-hand side or start");
   }
@@ -93,16 +95,15 @@ CgOutcome solve_cg(const Grid& g, const System& s, const std::vector<double>& b,
                         std::to_string(out.iterations) + " iterations");
     }
     const double alpha = rz / pq;
-    double rr_new = 0.0;
-    double rz_new = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : rr_new, rz_new) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
+    const auto sums = block_sums<2>(n, nt, [&](Index i, std::array<double, 2>& acc) {
       xd[i] += alpha * pp[i];
       const double ri = rd[i] - alpha * qd[i];
       rd[i] = ri;
-      rr_new += ri * ri;
-      rz_new += ri * inv[i] * ri;
-    }
+      acc[0] += ri * ri;
+      acc[1] += ri * inv[i] * ri;
+    });
+    const double rr_new = sums[0];
+    const double rz_new = sums[1];
     const double beta = rz_new / rz;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) pp[i] = inv[i] * rd[i] + beta * pp[i];
@@ -407,9 +408,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   }
 
   const auto energy = [&] {
-    double e = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : e) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
+    return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
       const auto ui = static_cast<std::size_t>(i);
       double t = 0.0;
       if (g.has_right[ui]) {
@@ -429,9 +428,8 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
         t += (1.0 - wv_w[ui]) * r * r;
       }
       const double dz = z[ui] - prior[ui];
-      e += sq[ui] * t + s.lambda[ui] * dz * dz;
-    }
-    return e;
+      acc[0] += sq[ui] * t + s.lambda[ui] * dz * dz;
+    })[0];
   };
 
   const auto update_weights = [&] {

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <string>
@@ -110,14 +111,11 @@ struct MgSolver::Impl {
     const double* e1 = l1.x.data() + l1.pad;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) x[i] += e1[cell[i]];
-    double rz = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : rz) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
+    return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
       const double zi = x[i] + kOmega * inv[i] * (r[i] - a.at(x, i));
       z[i] = zi;
-      rz += r[i] * zi;
-    }
-    return rz;
+      acc[0] += r[i] * zi;
+    })[0];
   }
 
   static constexpr int kCoarsestSweeps = 40;
@@ -278,13 +276,11 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     const double alpha = rz / pq;
-    rr = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : rr) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
+    rr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
       xd[i] += alpha * pp[i];
       rd[i] -= alpha * qd[i];
-      rr += rd[i] * rd[i];
-    }
+      acc[0] += rd[i] * rd[i];
+    })[0];
     ++it;
     if (!std::isfinite(rr)) {
       throw SolverError("integrate_bini: CG (multigrid) diverged after " + std::to_string(it) +

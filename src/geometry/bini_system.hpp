@@ -3,6 +3,8 @@
 // Jacobi and incomplete-Cholesky solvers) and bini_multigrid.cpp (the multigrid preconditioner):
 // the pixel-grid system and its matrix-free operator. Not part of the library's interface.
 
+#include <algorithm>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -14,6 +16,31 @@ using Index = std::int32_t;
 // Below this many unknowns the loops run on one thread: an OpenMP barrier per loop costs more
 // than the loop, badly so when the cores are shared with other work (spinning threads).
 constexpr Index kParallelMin = 32768;
+
+// Reductions sum fixed blocks of this many elements, each in index order, then the block sums in
+// block order: the result does not depend on the thread count (an OpenMP reduction's does), so 1
+// and N threads give the same bytes.
+constexpr Index kBlock = 4096;
+
+// The K sums Σ_i of what body(i, acc) adds to acc[0..K) over i in [0, n), in fixed blocks. body
+// may also write element i of other arrays (the loops fuse an update with its dot products).
+template <int K, typename F>
+std::array<double, K> block_sums(Index n, int nt, F&& body) {
+  const Index blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::array<double, K>> part(static_cast<std::size_t>(blocks));
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+  for (Index k = 0; k < blocks; ++k) {
+    std::array<double, K> acc{};
+    const Index end = std::min(n, (k + 1) * kBlock);
+    for (Index i = k * kBlock; i < end; ++i) body(i, acc);
+    part[static_cast<std::size_t>(k)] = acc;
+  }
+  std::array<double, K> total{};
+  for (const auto& a : part) {
+    for (int j = 0; j < K; ++j) total[static_cast<std::size_t>(j)] += a[static_cast<std::size_t>(j)];
+  }
+  return total;
+}
 
 // The pixel-grid system: foreground pixels in row-major order, index i. Left and right
 // neighbours are i − 1 and i + 1 when present (vectors are padded by one element at each end so
@@ -82,14 +109,11 @@ struct Stencil {
 inline double apply(const Grid& g, const System& s, const double* p, double* q, int nt) {
   const Index n = g.n;
   const Stencil a(g, s);
-  double pq = 0.0;
-#pragma omp parallel for schedule(static) reduction(+ : pq) if (n >= kParallelMin) num_threads(nt)
-  for (Index i = 0; i < n; ++i) {
+  return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
     const double v = a.at(p, i);
     q[i] = v;
-    pq += p[i] * v;
-  }
-  return pq;
+    acc[0] += p[i] * v;
+  })[0];
 }
 
 }  // namespace e3d::bini_detail

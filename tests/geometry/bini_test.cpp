@@ -6,8 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <numbers>
+#include <string>
 #include <vector>
 
 #include "core/camera.hpp"
@@ -591,6 +593,51 @@ TEST(Bini, PreconditionersAgree) {
       EXPECT_NEAR(results[k].energy.back(), results[0].energy.back(),
                   0.01 * results[0].energy.back())
           << "preconditioner " << k;
+    }
+  }
+}
+
+// Fixed-block reductions: the bytes do not depend on the thread count. The map (200×200 = 40,000
+// pixels) is above the size from which the loops use threads; wavy normals with a crease so that
+// the weights move, with and without a prior.
+TEST(Bini, ThreadCountDoesNotChangeBytes) {
+  const int size = 200;
+  BiniInput in = flat_input(size, size);
+  for (int y = 0; y < size; ++y) {
+    for (int x = 0; x < size; ++x) {
+      const double sx = x < size / 2 ? 0.3 * std::sin(x / 7.0) : -0.5;
+      const Eigen::Vector3d n = Eigen::Vector3d(sx, 0.2 * std::cos(y / 11.0), 1.0).normalized();
+      for (int c = 0; c < 3; ++c) in.normals.at(y, x, c) = static_cast<float>(n[c]);
+    }
+  }
+  for (const bool prior : {false, true}) {
+    if (prior) {
+      in.prior_depth = Image(size, size, 1);
+      for (int y = 0; y < size; ++y) {
+        for (int x = 0; x < size; ++x) in.prior_depth.at(y, x) = static_cast<float>(0.01 * x);
+      }
+    }
+    for (const auto pc : {BiniPreconditioner::kJacobi, BiniPreconditioner::kMultigrid}) {
+      SCOPED_TRACE(std::string(prior ? "prior, " : "no prior, ") +
+                   (pc == BiniPreconditioner::kJacobi ? "Jacobi" : "multigrid"));
+      BiniOptions o;
+      o.preconditioner = pc;
+      o.throw_on_max_iterations = false;
+      o.max_outer_iterations = 20;
+      o.threads = 1;
+      const BiniResult one = integrate_bini(in, o);
+      o.threads = 2;
+      const BiniResult two = integrate_bini(in, o);
+      EXPECT_GT(one.cg_iterations, 0);
+      EXPECT_EQ(one.cg_iterations, two.cg_iterations);
+      EXPECT_EQ(one.energy, two.energy);
+      const auto same_bytes = [](const Image& a, const Image& b) {
+        return a.data().size() == b.data().size() &&
+               std::memcmp(a.data().data(), b.data().data(), a.data().size() * sizeof(float)) == 0;
+      };
+      EXPECT_TRUE(same_bytes(one.depth, two.depth));
+      EXPECT_TRUE(same_bytes(one.w_u, two.w_u));
+      EXPECT_TRUE(same_bytes(one.w_v, two.w_v));
     }
   }
 }

@@ -19,8 +19,9 @@
 // integrates one of Cao et al.'s published example maps (DATA_DIR/normal_map.png and mask.png,
 // e.g. data/Fig5_owl of github.com/xucao-42/bilateral_normal_integration) with the reference's
 // parameters (k = 2, outer tolerance 1e−4, CG tolerance 1e−3, caps 150 / 5000, no prior, pixel
-// size 1; min_normal_z 1e−3 unless MINNZ says otherwise) and the map decoded as the reference
-// decodes it (RGB, n = 2c − 1; the axes are e3d's, see apps/integrate.cpp). REF_DIR is where
+// size 1) and the map decoded and used as the reference uses it (RGB, n = 2c − 1, not normalized,
+// n_z not clamped: min_normal_z −1; the axes are e3d's, see apps/integrate.cpp). MINNZ=v clamps
+// n_z at v and NORMALIZE=1 normalizes (bench/bini_reference.py --min-nz v does both). REF_DIR is where
 // bench/bini_reference.py wrote the reference's run: its summary.json gives the reference's time
 // for the ratio column; our depth (pixel units, NaN off the mask) is written to
 // REF_DIR/e3d_depth.npy for bench/bini_reference.py --compare. REPEATS (default 1) runs the
@@ -147,7 +148,8 @@ int run_reference(const std::string& data, const std::string& ref, int repeats) 
   o.max_cg_iterations = 5000;
   o.lambda1 = 0.0;
   o.lambda2 = 0.0;
-  o.min_normal_z = std::getenv("MINNZ") ? std::atof(std::getenv("MINNZ")) : 1e-3;
+  o.min_normal_z = std::getenv("MINNZ") ? std::atof(std::getenv("MINNZ")) : -1.0;
+  o.normalize_normals = std::getenv("NORMALIZE") != nullptr || std::getenv("MINNZ") != nullptr;
   o.throw_on_max_iterations = false;
   if (std::getenv("JACOBI")) o.preconditioner = e3d::BiniPreconditioner::kJacobi;
   if (std::getenv("TRACE"))
@@ -163,8 +165,9 @@ int run_reference(const std::string& data, const std::string& ref, int repeats) 
                 ref_seconds, ref_cpu, j.at("outer").get<int>(), j.at("cg").get<int>(),
                 j.at("energy").get<double>());
   }
-  std::printf("threads %d, k %g, outer tol %g, min_normal_z %g\n", omp_get_max_threads(), o.k,
-              o.outer_tolerance, o.min_normal_z);
+  std::printf("threads %d, k %g, outer tol %g, min_normal_z %g, normalized %s\n",
+              omp_get_max_threads(), o.k, o.outer_tolerance, o.min_normal_z,
+              o.normalize_normals ? "yes" : "no");
   std::printf(
       "map          size   unknowns     time        cpu outer      CG conv   final energy  "
       "ratio(time) ratio(cpu)\n");

@@ -90,6 +90,11 @@ def main():
     worst = np.argmax(np.abs(d))
     print(f"pixels off by more than 0.1% of the range: {big.sum()} ({big.mean():.2%}); worst at "
           f"(x {xs[worst]}, y {ys[worst]}), n_z there {normals[ys[worst], xs[worst], 2]:.3f}")
+    nz = normals[..., 2][mask] / np.linalg.norm(normals[mask], axis=-1)
+    for lo in (0.1, 0.3):
+        sel = nz >= lo
+        print(f"pixels with n_z ≥ {lo} ({sel.mean():.1%}): max |Δ| {np.abs(d[sel]).max() / rng:.3%},"
+              f" RMS {np.sqrt((d[sel]**2).mean()) / rng:.3%}")
     s, o = np.polyfit(b, a, 1)
     d2 = s * b + o - a
     print(f"scale+offset: scale {s:.6f}, max |Δ| {np.abs(d2).max() / rng:.3%} of range, "

@@ -187,9 +187,18 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   check_positive(options.k, "k");
   check_positive(options.cg_tolerance, "cg_tolerance");
   check_positive(options.outer_tolerance, "outer_tolerance");
-  check_positive(options.min_normal_z, "min_normal_z");
-  if (options.min_normal_z > 1.0) {
-    throw InputError("integrate_bini: option min_normal_z must not exceed 1");
+  // The scaled form divides by no n_z, so it takes any clamp down to −1 (none); the literal form
+  // divides by the clamped n_z, which must then be positive.
+  if (options.scale_by_normal_z) {
+    if (!std::isfinite(options.min_normal_z) || options.min_normal_z < -1.0 ||
+        options.min_normal_z > 1.0) {
+      throw InputError("integrate_bini: option min_normal_z must lie in [−1, 1]");
+    }
+  } else {
+    check_positive(options.min_normal_z, "min_normal_z");
+    if (options.min_normal_z > 1.0) {
+      throw InputError("integrate_bini: option min_normal_z must not exceed 1");
+    }
   }
   if (options.max_outer_iterations < 1 || options.max_cg_iterations < 1) {
     throw InputError("integrate_bini: max_outer_iterations and max_cg_iterations must be ≥ 1");
@@ -285,7 +294,10 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   }
 
   // ---- Per-pixel targets (pixel units) and prior. The one place where world units come in.
-  std::vector<double> gu(un), gv(un), prior(un, 0.0), sq(un, 1.0);
+  // Each difference term of pixel i is (sz_i·u − hu_i)² (and likewise for v): scaled form
+  // sz = n_z, hu = n_x, hv = −n_y; literal form sz = 1, hu = n_x / n_z, hv = −n_y / n_z (n_z
+  // clamped, normals normalized unless told otherwise). sq = sz², th = sz·h.
+  std::vector<double> sz(un, 1.0), hu(un), hv(un), thu(un), thv(un), prior(un, 0.0), sq(un, 1.0);
   System s;
   s.lambda.assign(un, 0.0);
   for (Index i = 0; i < n; ++i) {
@@ -303,10 +315,19 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
                        std::to_string(y) + ") is " + (std::isfinite(len) ? "zero" : "not finite") +
                        "; every foreground pixel needs a unit normal");
     }
-    const double z = std::max(nz / len, options.min_normal_z);
-    gu[ui] = (nx / len) / z;
-    gv[ui] = -(ny / len) / z;
-    if (options.scale_by_normal_z) sq[ui] = z * z;
+    const double scale = options.normalize_normals ? len : 1.0;
+    const double z = std::max(nz / scale, options.min_normal_z);
+    if (options.scale_by_normal_z) {
+      sz[ui] = z;
+      hu[ui] = nx / scale;
+      hv[ui] = -ny / scale;
+    } else {
+      hu[ui] = (nx / scale) / z;
+      hv[ui] = -(ny / scale) / z;
+    }
+    sq[ui] = sz[ui] * sz[ui];
+    thu[ui] = sz[ui] * hu[ui];
+    thv[ui] = sz[ui] * hv[ui];
     if (has_prior) {
       const float d = input.prior_depth.data()[p];
       const bool valid =
@@ -364,20 +385,20 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     for (Index i = 0; i < n; ++i) {
       const auto ui = static_cast<std::size_t>(i);
       if (g.has_right[ui]) {
-        const double a = wu_w[ui] * sq[ui];
-        const double c = (1.0 - wu_w[ui + 1]) * sq[ui + 1];
-        s.wr[ui] = static_cast<float>(a + c);
-        s.gr[ui] = a * gu[ui] + c * gu[ui + 1];
+        const double a = wu_w[ui];
+        const double c = 1.0 - wu_w[ui + 1];
+        s.wr[ui] = static_cast<float>(a * sq[ui] + c * sq[ui + 1]);
+        s.gr[ui] = a * thu[ui] + c * thu[ui + 1];
       } else {
         s.wr[ui] = 0.0f;
         s.gr[ui] = 0.0;
       }
       if (g.has_down[ui]) {
         const auto j = static_cast<std::size_t>(g.down[ui]);
-        const double a = wv_w[ui] * sq[ui];
-        const double c = (1.0 - wv_w[j]) * sq[j];
-        s.wd[ui] = static_cast<float>(a + c);
-        s.gd[ui] = a * gv[ui] + c * gv[j];
+        const double a = wv_w[ui];
+        const double c = 1.0 - wv_w[j];
+        s.wd[ui] = static_cast<float>(a * sq[ui] + c * sq[j]);
+        s.gd[ui] = a * thv[ui] + c * thv[j];
       } else {
         s.wd[ui] = 0.0f;
         s.gd[ui] = 0.0;
@@ -412,23 +433,23 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       const auto ui = static_cast<std::size_t>(i);
       double t = 0.0;
       if (g.has_right[ui]) {
-        const double r = z[ui + 1] - z[ui] - gu[ui];
+        const double r = sz[ui] * (z[ui + 1] - z[ui]) - hu[ui];
         t += wu_w[ui] * r * r;
       }
       if (g.has_left[ui]) {
-        const double r = z[ui] - z[ui - 1] - gu[ui];
+        const double r = sz[ui] * (z[ui] - z[ui - 1]) - hu[ui];
         t += (1.0 - wu_w[ui]) * r * r;
       }
       if (g.has_down[ui]) {
-        const double r = z[static_cast<std::size_t>(g.down[ui])] - z[ui] - gv[ui];
+        const double r = sz[ui] * (z[static_cast<std::size_t>(g.down[ui])] - z[ui]) - hv[ui];
         t += wv_w[ui] * r * r;
       }
       if (g.has_up[ui]) {
-        const double r = z[ui] - z[static_cast<std::size_t>(g.up[ui])] - gv[ui];
+        const double r = sz[ui] * (z[ui] - z[static_cast<std::size_t>(g.up[ui])]) - hv[ui];
         t += (1.0 - wv_w[ui]) * r * r;
       }
       const double dz = z[ui] - prior[ui];
-      acc[0] += sq[ui] * t + s.lambda[ui] * dz * dz;
+      acc[0] += t + s.lambda[ui] * dz * dz;
     })[0];
   };
 

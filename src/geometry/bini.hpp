@@ -49,10 +49,15 @@
 // weight (λ1 or λ2 > 0 on a valid prior pixel), its depth is defined only up to a constant; the
 // solver then returns that component with mean depth 0 (so depths may be negative: relative depth).
 //
-// Normals. Foreground normals are normalized; a non-finite or (near) zero normal (length < 1e−6)
-// is an InputError. n_z is clamped from below to min_normal_z (so pixels facing away from the
-// camera, n_z ≤ 0, get the steepest slope allowed rather than a division by zero or a sign flip);
-// n_x, n_y are kept, so the slope is n_x / max(n_z, min_normal_z).
+// Normals. Foreground normals are normalized (unless normalize_normals is off); a non-finite or
+// (near) zero normal (length < 1e−6) is an InputError. n_z is clamped from below to min_normal_z
+// (so pixels facing away from the camera, n_z ≤ 0, get the steepest slope allowed rather than a
+// division by zero or a sign flip); n_x, n_y are kept, so the slope is n_x / max(n_z,
+// min_normal_z). The scaled form divides by no n_z, so there min_normal_z may be anything down to
+// −1, i.e. no clamp: a pixel with n_z ≈ 0 then constrains nothing and one with n_z < 0 asks for the
+// opposite slope, as in Cao et al.'s code. On their published maps this is the difference that
+// matters: e.g. 740 of the owl's 107,599 pixels have n_z ≤ 0, and the clamp at 0.05 turns them
+// into 20 px/px cliffs (bench/RESULTS.md, "bini: against the reference").
 
 #include <cstdint>
 #include <functional>
@@ -84,7 +89,12 @@ struct BiniOptions {
   int max_outer_iterations = 150;  // BiNI's default
   int max_cg_iterations = 5000;    // per outer iteration; reaching it is not an error
   double pixel_size = 1.0;         // world units per pixel (pixel_size(camera)); must be > 0
-  double min_normal_z = 0.05;      // lower clamp of n_z (max slope ≈ 20 px per px)
+  // Lower clamp of n_z (0.05: max slope ≈ 20 px per px). (0, 1] with scale_by_normal_z off;
+  // [−1, 1] with it on, −1 meaning no clamp (the reference implementation's behaviour).
+  double min_normal_z = 0.05;
+  // Normalize every foreground normal (true) or use it as given (Cao et al.'s code does not
+  // normalize; their 8-bit maps are within 1.3% of unit length).
+  bool normalize_normals = true;
   // When the outer loop reaches max_outer_iterations without meeting outer_tolerance: throw
   // SolverError (true) or return the last iterate with converged = false (false).
   bool throw_on_max_iterations = true;

@@ -521,6 +521,51 @@ TEST(Bini, BackFacingNormalsAreClamped) {
   for (const float v : r.depth.data()) EXPECT_TRUE(std::isfinite(v));
 }
 
+// Scaled form without a clamp (min_normal_z = −1, Cao et al.'s code): a back-facing normal asks
+// for the slope n_x / n_z as it is, sign included; the literal form refuses a clamp ≤ 0.
+TEST(Bini, UnclampedScaledFormKeepsTheSignOfNz) {
+  BiniInput in = flat_input(16, 16);
+  for (std::size_t i = 0; i < in.normals.pixel_count(); ++i) {
+    in.normals.data()[3 * i + 0] = 0.6f;
+    in.normals.data()[3 * i + 2] = -0.8f;
+  }
+  BiniOptions o;
+  o.min_normal_z = -1.0;
+  const BiniResult r = integrate_bini(in, o);
+  EXPECT_NEAR(r.depth.at(5, 8) - r.depth.at(5, 7), 0.6 / -0.8, 1e-3);
+  o.scale_by_normal_z = false;
+  EXPECT_THROW((void)integrate_bini(in, o), InputError);
+  o = {};
+  o.min_normal_z = -1.5;
+  EXPECT_THROW((void)integrate_bini(in, o), InputError);
+}
+
+// normalize_normals off: each pixel's terms weigh |n|², as in Cao et al.'s code. Doubling every
+// normal of a non-integrable field then multiplies the energy by about 4 (not exactly: the
+// weights' sigmoids see the n_z-scaled differences, 2× larger) and barely moves the depth; with
+// normalization nothing changes.
+TEST(Bini, UnnormalizedNormalsWeighTheirLengthSquared) {
+  BiniInput in = flat_input(24, 24);
+  for (int y = 0; y < 24; ++y) {
+    for (int x = 0; x < 24; ++x) {
+      const Eigen::Vector3d n = Eigen::Vector3d(0.3 * std::sin(y / 3.0), 0.2, 1.0).normalized();
+      for (int c = 0; c < 3; ++c) in.normals.at(y, x, c) = static_cast<float>(n[c]);
+    }
+  }
+  BiniInput twice = in;
+  for (float& v : twice.normals.data()) v *= 2.0f;
+  for (const bool normalize : {true, false}) {
+    BiniOptions o;
+    o.normalize_normals = normalize;
+    const BiniResult a = integrate_bini(in, o);
+    const BiniResult b = integrate_bini(twice, o);
+    ASSERT_GT(a.energy.back(), 1e-3);
+    EXPECT_NEAR(b.energy.back() / a.energy.back(), normalize ? 1.0 : 4.0, normalize ? 1e-6 : 1e-2);
+    EXPECT_NEAR(b.depth.at(12, 12) - b.depth.at(12, 0), a.depth.at(12, 12) - a.depth.at(12, 0),
+                1e-3);
+  }
+}
+
 TEST(Bini, NonConvergenceIsASolverError) {
   SphereFixture s;
   BiniInput in = input_from(s.gb);

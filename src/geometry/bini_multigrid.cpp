@@ -176,6 +176,16 @@ struct MgSolver::Impl {
     }
   }
 
+  // The first damped-Jacobi sweep from x = 0 (x = ω D⁻¹ b): no zero fill, no residual pass. The
+  // padding of x is never written, so it stays 0.
+  static void smooth_from_zero(Level& l) {
+    const double* inv = l.inv.data() + l.pad;
+    const double* b = l.b.data() + l.pad;
+    double* x = l.x.data() + l.pad;
+    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
+    for (std::ptrdiff_t i = 0; i < cells; ++i) x[i] = kOmega * inv[i] * b[i];
+  }
+
   // Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
   static void smooth(Level& l, int sweeps) {
     const double* inv = l.inv.data() + l.pad;
@@ -190,12 +200,11 @@ struct MgSolver::Impl {
 
   void cycle(std::size_t k) {
     Level& l = levels_[k];
-    std::fill(l.x.begin(), l.x.end(), 0.0);
+    smooth_from_zero(l);
     if (k + 1 == levels_.size()) {
-      smooth(l, kCoarsestSweeps);
+      smooth(l, kCoarsestSweeps - 1);
       return;
     }
-    smooth(l, 1);
     residual(l);
     Level& c = levels_[k + 1];
     // Restriction (Pᵀ): each coarse cell sums the residuals of its 2×2 fine cells.
@@ -231,7 +240,8 @@ struct MgSolver::Impl {
   std::vector<Level> levels_;
 };
 
-MgSolver::MgSolver(const Grid& g, int threads) : impl_(std::make_unique<Impl>(g, threads)) {}
+MgSolver::MgSolver(const Grid& g, int threads)
+    : impl_(std::make_unique<Impl>(g, threads)), work_(g.n) {}
 MgSolver::~MgSolver() = default;
 void MgSolver::setup(const System& s) { impl_->setup(s); }
 double MgSolver::precondition(const System& s, const double* r, double* z, Padded& work) {
@@ -244,8 +254,13 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   const Index n = g.n;
   const auto un = static_cast<std::size_t>(n);
   mg.setup(s);
-  Padded p(n), work(n), xp(n);
-  std::vector<double> r(un), q(un), zv(un);
+  CgWork& cw = mg.work();
+  Padded& p = cw.p;
+  Padded& work = cw.work;
+  Padded& xp = cw.xp;
+  std::vector<double>& r = cw.r;
+  std::vector<double>& q = cw.q;
+  std::vector<double>& zv = cw.zv;
   std::copy(x.begin(), x.end(), xp.data());
   apply(g, s, xp.data(), q.data(), nt);
   double bb = 0.0;

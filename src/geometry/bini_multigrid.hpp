@@ -2,6 +2,7 @@
 // The multigrid preconditioner of integrate_bini (BiniPreconditioner::kMultigrid) and the CG that
 // uses it. Internal to geometry/bini.cpp; see bini_system.hpp.
 
+#include <cstddef>
 #include <memory>
 #include <vector>
 
@@ -16,6 +17,15 @@ namespace e3d::bini_detail {
 // Level 0 is the compact foreground system; coarser levels are dense grids (empty cells have
 // diagonal 0 and stay 0). V-cycle: 1 damped-Jacobi sweep (ω = 0.8) before and after, 40 on the
 // coarsest level; symmetric, so CG can use it.
+// The vectors of solve_cg_mg, allocated once per integration rather than once per outer
+// iteration (their page faults and zero fills were ~5% of a 512² solve).
+struct CgWork {
+  Padded p, work, xp;
+  std::vector<double> r, q, zv;
+  explicit CgWork(Index n)
+      : p(n), work(n), xp(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
+};
+
 class MgSolver {
  public:
   MgSolver(const Grid& g, int threads);
@@ -26,10 +36,12 @@ class MgSolver {
   void setup(const System& s);
   // z = M⁻¹ r (one V-cycle from zero); returns r · z.
   double precondition(const System& s, const double* r, double* z, Padded& work);
+  CgWork& work() { return work_; }
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
+  CgWork work_;
 };
 
 // CG preconditioned with the multigrid V-cycle, from the given x, stopping at

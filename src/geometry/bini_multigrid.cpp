@@ -28,6 +28,14 @@ struct MgSolver::Impl {
       const int y = g.pixel[static_cast<std::size_t>(i)] / g.width;
       const int x = g.pixel[static_cast<std::size_t>(i)] % g.width;
       cell_[static_cast<std::size_t>(i)] = (y / 2) * w1 + x / 2;
+      levels_[0].cover(y / 2, x / 2, x / 2 + 1);
+    }
+    for (std::size_t k = 1; k < levels_.size(); ++k) {
+      const Level& f = levels_[k - 1];
+      for (int y = 0; y < f.h; ++y) {
+        const auto uy = static_cast<std::size_t>(y);
+        if (f.lo[uy] < f.hi[uy]) levels_[k].cover(y / 2, f.lo[uy] / 2, (f.hi[uy] - 1) / 2 + 1);
+      }
     }
   }
 
@@ -131,13 +139,33 @@ struct MgSolver::Impl {
     std::size_t n = 0;
     std::ptrdiff_t pad = 0;
     std::vector<double> wr, wd, lam, diag, inv, x, b, r;
+    // Per row, the columns [lo, hi) that hold every cell with a fine pixel below it (lo = hi: none).
+    // The cycle works on these spans only: at 512² the owl covers 41% of the image, and the
+    // cells outside keep x = r = b = 0 (never written).
+    std::vector<int> lo, hi;
     Level(int height, int width)
         : h(height),
           w(width),
           n(static_cast<std::size_t>(height) * static_cast<std::size_t>(width)),
-          pad(width + 1) {
+          pad(width + 1),
+          lo(static_cast<std::size_t>(height), width),
+          hi(static_cast<std::size_t>(height), 0) {
       const std::size_t size = n + 2 * static_cast<std::size_t>(pad);
       for (auto* v : {&wr, &wd, &lam, &diag, &inv, &x, &b, &r}) v->assign(size, 0.0);
+    }
+    void cover(int y, int x0, int x1) {
+      const auto uy = static_cast<std::size_t>(y);
+      lo[uy] = std::min(lo[uy], x0);
+      hi[uy] = std::max(hi[uy], x1);
+    }
+    // f(begin, end) for the cell index range of each row's span.
+    template <typename F>
+    void each_span(F&& f) const {
+      for (int y = 0; y < h; ++y) {
+        const auto uy = static_cast<std::size_t>(y);
+        const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
+        if (lo[uy] < hi[uy]) f(row + lo[uy], row + hi[uy]);
+      }
     }
     void clear_operator() {
       std::fill(wr.begin(), wr.end(), 0.0);
@@ -169,11 +197,12 @@ struct MgSolver::Impl {
     const double* b = l.b.data() + l.pad;
     double* r = l.r.data() + l.pad;
     const std::ptrdiff_t w = l.w;
-    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
-    for (std::ptrdiff_t i = 0; i < cells; ++i) {
-      r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
-                     wd[i - w] * x[i - w]);
-    }
+    l.each_span([&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+      for (std::ptrdiff_t i = begin; i < end; ++i) {
+        r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
+                       wd[i - w] * x[i - w]);
+      }
+    });
   }
 
   // The first damped-Jacobi sweep from x = 0 (x = ω D⁻¹ b): no zero fill, no residual pass. The
@@ -182,8 +211,9 @@ struct MgSolver::Impl {
     const double* inv = l.inv.data() + l.pad;
     const double* b = l.b.data() + l.pad;
     double* x = l.x.data() + l.pad;
-    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
-    for (std::ptrdiff_t i = 0; i < cells; ++i) x[i] = kOmega * inv[i] * b[i];
+    l.each_span([&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+      for (std::ptrdiff_t i = begin; i < end; ++i) x[i] = kOmega * inv[i] * b[i];
+    });
   }
 
   // Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
@@ -191,10 +221,11 @@ struct MgSolver::Impl {
     const double* inv = l.inv.data() + l.pad;
     const double* r = l.r.data() + l.pad;
     double* x = l.x.data() + l.pad;
-    const std::ptrdiff_t cells = static_cast<std::ptrdiff_t>(l.n);
     for (int k = 0; k < sweeps; ++k) {
       residual(l);
-      for (std::ptrdiff_t i = 0; i < cells; ++i) x[i] += kOmega * inv[i] * r[i];
+      l.each_span([&](std::ptrdiff_t begin, std::ptrdiff_t end) {
+        for (std::ptrdiff_t i = begin; i < end; ++i) x[i] += kOmega * inv[i] * r[i];
+      });
     }
   }
 
@@ -214,7 +245,8 @@ struct MgSolver::Impl {
       const std::ptrdiff_t f0 = static_cast<std::ptrdiff_t>(2 * cy) * l.w;
       const bool has_y1 = 2 * cy + 1 < l.h;
       double* row = cb + static_cast<std::ptrdiff_t>(cy) * c.w;
-      for (int cx = 0; cx < c.w; ++cx) {
+      const auto ucy = static_cast<std::size_t>(cy);
+      for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
         const std::ptrdiff_t fi = f0 + 2 * cx;
         const bool has_x1 = 2 * cx + 1 < l.w;
         double v = r[fi] + (has_x1 ? r[fi + 1] : 0.0);
@@ -229,7 +261,8 @@ struct MgSolver::Impl {
     for (int y = 0; y < l.h; ++y) {
       const double* crow = cx_ + static_cast<std::ptrdiff_t>(y / 2) * c.w;
       double* row = x + static_cast<std::ptrdiff_t>(y) * l.w;
-      for (int xx = 0; xx < l.w; ++xx) row[xx] += crow[xx / 2];
+      const auto uy = static_cast<std::size_t>(y);
+      for (int xx = l.lo[uy]; xx < l.hi[uy]; ++xx) row[xx] += crow[xx / 2];
     }
     smooth(l, 1);
   }

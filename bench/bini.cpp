@@ -21,12 +21,12 @@
 // parameters (k = 2, outer tolerance 1e−4, CG tolerance 1e−3, caps 150 / 5000, no prior, pixel
 // size 1) and the map decoded and used as the reference uses it (RGB, n = 2c − 1, not normalized,
 // n_z not clamped: min_normal_z −1; the axes are e3d's, see apps/integrate.cpp). MINNZ=v clamps
-// n_z at v and NORMALIZE=1 normalizes (bench/bini_reference.py --min-nz v does both). REF_DIR is where
-// bench/bini_reference.py wrote the reference's run: its summary.json gives the reference's time
-// for the ratio column; our depth (pixel units, NaN off the mask) is written to
+// n_z at v and NORMALIZE=1 normalizes (bench/bini_reference.py --min-nz v does both). REF_DIR is
+// where bench/bini_reference.py wrote the reference's run: its summary.json gives the reference's
+// time for the ratio column; our depth (pixel units, NaN off the mask) is written to
 // REF_DIR/e3d_depth.npy for bench/bini_reference.py --compare. REPEATS (default 1) runs the
-// solve that many times and prints each. K=v, TOL=v, CGTOL=v and MAXOUTER=n override k, the outer and
-// CG tolerances and the outer cap.
+// solve that many times and prints each. K=v, TOL=v, CGTOL=v and MAXOUTER=n override k, the outer
+// and CG tolerances and the outer cap.
 
 #include <omp.h>
 
@@ -122,7 +122,7 @@ void write_npy(const std::string& path, const e3d::Image& depth, const e3d::Imag
   out.write(header.data(), static_cast<std::streamsize>(header.size()));
   for (std::size_t i = 0; i < depth.pixel_count(); ++i) {
     const double v = mask.data()[i] > 0.5f ? static_cast<double>(depth.data()[i])
-                                            : std::numeric_limits<double>::quiet_NaN();
+                                           : std::numeric_limits<double>::quiet_NaN();
     out.write(reinterpret_cast<const char*>(&v), sizeof v);
   }
   if (!out) throw std::runtime_error("cannot write " + path);
@@ -161,8 +161,8 @@ int run_reference(const std::string& data, const std::string& ref, int repeats) 
     const nlohmann::json j = nlohmann::json::parse(summary);
     ref_seconds = j.at("seconds").get<double>();
     ref_cpu = j.at("cpu").get<double>();
-    std::printf("reference: %.3f s (cpu %.3f s), %d outer, %d CG, final energy %.9g\n",
-                ref_seconds, ref_cpu, j.at("outer").get<int>(), j.at("cg").get<int>(),
+    std::printf("reference: %.3f s (cpu %.3f s), %d outer, %d CG, final energy %.9g\n", ref_seconds,
+                ref_cpu, j.at("outer").get<int>(), j.at("cg").get<int>(),
                 j.at("energy").get<double>());
   }
   std::printf("threads %d, k %g, outer tol %g, min_normal_z %g, normalized %s\n",

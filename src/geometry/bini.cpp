@@ -1,8 +1,6 @@
 #include "geometry/bini.hpp"
 
 #include <omp.h>
-#include <Eigen/IterativeLinearSolvers>
-#include <Eigen/SparseCore>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -14,20 +12,20 @@
 
 #include "core/error.hpp"
 #include "geometry/bini_multigrid.hpp"
+#include "geometry/bini_solvers.hpp"
 #include "geometry/bini_system.hpp"
 
 namespace e3d {
 namespace {
 
-using bini_detail::apply;
 using bini_detail::block_sums;
 using bini_detail::Grid;
+using bini_detail::IcSolver;
 using bini_detail::Index;
 using bini_detail::kParallelMin;
 using bini_detail::MgSolver;
-using bini_detail::Padded;
+using bini_detail::solve_cg;
 using bini_detail::solve_cg_mg;
-using bini_detail::Stencil;
 using bini_detail::System;
 
 void check_layer(const Image& image, const char* name, int height, int width) {
@@ -47,138 +45,6 @@ void check_positive(double value, const char* name) {
 }
 
 double sigmoid(double t) { return 1.0 / (1.0 + std::exp(-t)); }
-
-struct CgOutcome {
-  int iterations = 0;
-};
-
-// Jacobi-preconditioned CG on A x = b from the given x. Stops at ‖r‖ ≤ tol · ‖b‖.
-CgOutcome solve_cg(const Grid& g, const System& s, const std::vector<double>& b,
-                   std::vector<double>& x, double tol, int max_iterations, int nt) {
-  const Index n = g.n;
-  Padded p(n);
-  std::vector<double> r(static_cast<std::size_t>(n));
-  std::vector<double> q(static_cast<std::size_t>(n));
-  const float* inv = s.inv_diag.data();
-  double* pp = p.data();
-
-  // r = b − A x
-  Padded xp(n);
-  std::copy(x.begin(), x.end(), xp.data());
-  apply(g, s, xp.data(), q.data(), nt);
-  const auto start = block_sums<3>(n, nt, [&](Index i, std::array<double, 3>& acc) {
-    const auto ui = static_cast<std::size_t>(i);
-    const double ri = b[ui] - q[ui];
-    r[ui] = ri;
-    const double zi = inv[i] * ri;
-    pp[i] = zi;
-    acc[0] += b[ui] * b[ui];
-    acc[1] += ri * ri;
-    acc[2] += ri * zi;
-  });
-  const double bb = start[0];
-  double rr = start[1];
-  double rz = start[2];
-  if (!std::isfinite(rr) || !std::isfinite(bb)) {
-    throw SolverError("integrate_bini: CG met non-finite values in the right-hand side or start");
-  }
-  const double threshold = tol * tol * bb;
-  CgOutcome out;
-  double* xd = x.data();
-  double* rd = r.data();
-  double* qd = q.data();
-  while (rr > threshold && out.iterations < max_iterations) {
-    const double pq = apply(g, s, pp, qd, nt);
-    if (!(pq > 0.0) || !std::isfinite(pq)) {
-      if (pq == 0.0) break;  // p in the null space: nothing left to reduce
-      throw SolverError("integrate_bini: CG broke down (p·Ap = " + std::to_string(pq) + ") after " +
-                        std::to_string(out.iterations) + " iterations");
-    }
-    const double alpha = rz / pq;
-    const auto sums = block_sums<2>(n, nt, [&](Index i, std::array<double, 2>& acc) {
-      xd[i] += alpha * pp[i];
-      const double ri = rd[i] - alpha * qd[i];
-      rd[i] = ri;
-      acc[0] += ri * ri;
-      acc[1] += ri * inv[i] * ri;
-    });
-    const double rr_new = sums[0];
-    const double rz_new = sums[1];
-    const double beta = rz_new / rz;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) pp[i] = inv[i] * rd[i] + beta * pp[i];
-    rr = rr_new;
-    rz = rz_new;
-    ++out.iterations;
-    if (!std::isfinite(rr)) {
-      throw SolverError("integrate_bini: CG diverged (non-finite residual) after " +
-                        std::to_string(out.iterations) + " iterations");
-    }
-    if (rz <= 0.0) break;
-  }
-  return out;
-}
-
-// The same system assembled as an Eigen sparse matrix (pattern built once, values rewritten per
-// outer iteration) for CG preconditioned with incomplete Cholesky.
-class IcSolver {
- public:
-  explicit IcSolver(const Grid& g) : g_(g), a_(g.n, g.n) {
-    std::vector<Eigen::Triplet<double>> t;
-    t.reserve(static_cast<std::size_t>(g.n) * 5);
-    for (Index i = 0; i < g.n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      t.emplace_back(i, i, 1.0);
-      if (g.has_right[ui]) {
-        t.emplace_back(i, i + 1, -1.0);
-        t.emplace_back(i + 1, i, -1.0);
-      }
-      if (g.has_down[ui]) {
-        t.emplace_back(i, g.down[ui], -1.0);
-        t.emplace_back(g.down[ui], i, -1.0);
-      }
-    }
-    a_.setFromTriplets(t.begin(), t.end());
-    a_.makeCompressed();
-  }
-
-  int solve(const System& s, const std::vector<double>& b, std::vector<double>& x, double tol,
-            int max_iterations) {
-    // Column i holds rows up(i) < i − 1 < i < i + 1 < down(i), those present, in this order.
-    double* v = a_.valuePtr();
-    std::size_t k = 0;
-    for (Index i = 0; i < g_.n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      if (g_.has_up[ui]) v[k++] = -s.wu[ui];
-      if (g_.has_left[ui]) v[k++] = -s.wl[ui];
-      v[k++] = s.diag[ui];
-      if (g_.has_right[ui]) v[k++] = -s.wr[ui];
-      if (g_.has_down[ui]) v[k++] = -s.wd[ui];
-    }
-    cg_.setTolerance(tol);
-    cg_.setMaxIterations(max_iterations);
-    cg_.compute(a_);
-    if (cg_.info() != Eigen::Success) {
-      throw SolverError("integrate_bini: the incomplete Cholesky factorization failed");
-    }
-    const Eigen::Map<const Eigen::VectorXd> bm(b.data(), g_.n);
-    Eigen::Map<Eigen::VectorXd> xm(x.data(), g_.n);
-    const Eigen::VectorXd guess = xm;
-    xm = cg_.solveWithGuess(bm, guess);
-    if (!xm.allFinite()) {
-      throw SolverError("integrate_bini: CG (incomplete Cholesky) diverged");
-    }
-    return static_cast<int>(cg_.iterations());
-  }
-
- private:
-  const Grid& g_;
-  Eigen::SparseMatrix<double> a_;
-  Eigen::ConjugateGradient<
-      Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper,
-      Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::NaturalOrdering<int>>>
-      cg_;
-};
 
 }  // namespace
 
@@ -481,16 +347,15 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   }
   for (int it = 1; it <= options.max_outer_iterations; ++it) {
     build();
-    CgOutcome cg;
+    int cg = 0;
     if (ic) {
-      cg.iterations = ic->solve(s, b, z, options.cg_tolerance, options.max_cg_iterations);
+      cg = ic->solve(s, b, z, options.cg_tolerance, options.max_cg_iterations);
     } else if (mg) {
-      cg.iterations =
-          solve_cg_mg(g, s, *mg, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
+      cg = solve_cg_mg(g, s, *mg, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
     } else {
       cg = solve_cg(g, s, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
     }
-    result.cg_iterations += cg.iterations;
+    result.cg_iterations += cg;
     update_weights();
     const double e = energy();
     if (!std::isfinite(e)) {
@@ -499,7 +364,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     }
     result.energy.push_back(e);
     result.outer_iterations = it;
-    if (options.progress) options.progress(it, e, cg.iterations);
+    if (options.progress) options.progress(it, e, cg);
     const double change = std::abs(e - e_prev);
     last_change = e_prev > 0.0 ? change / e_prev : (change > 0.0 ? 1.0 : 0.0);
     e_prev = e;

@@ -139,8 +139,8 @@ struct MgSolver::Impl {
     std::size_t n = 0;
     std::ptrdiff_t pad = 0;
     std::vector<double> wr, wd, lam, diag, inv, x, b, r;
-    // Per row, the columns [lo, hi) that hold every cell with a fine pixel below it (lo = hi: none).
-    // The cycle works on these spans only: at 512² the owl covers 41% of the image, and the
+    // Per row, the columns [lo, hi) that hold every cell with a fine pixel below it (lo = hi:
+    // none). The cycle works on these spans only: at 512² the owl covers 41% of the image, and the
     // cells outside keep x = r = b = 0 (never written).
     std::vector<int> lo, hi;
     Level(int height, int width)

@@ -22,8 +22,7 @@ namespace e3d::bini_detail {
 struct CgWork {
   Padded p, work, xp;
   std::vector<double> r, q, zv;
-  explicit CgWork(Index n)
-      : p(n), work(n), xp(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
+  explicit CgWork(Index n) : p(n), work(n), xp(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
 };
 
 class MgSolver {

@@ -37,7 +37,8 @@ std::array<double, K> block_sums(Index n, int nt, F&& body) {
   }
   std::array<double, K> total{};
   for (const auto& a : part) {
-    for (int j = 0; j < K; ++j) total[static_cast<std::size_t>(j)] += a[static_cast<std::size_t>(j)];
+    for (int j = 0; j < K; ++j)
+      total[static_cast<std::size_t>(j)] += a[static_cast<std::size_t>(j)];
   }
   return total;
 }

@@ -294,9 +294,20 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     }
   }
 
-  const auto energy = [&] {
+  // E(z) with the current weights; with `reweigh`, first sets pixel i's weights from z (they
+  // are read at pixel i only, so the update and the energy share one pass).
+  const auto energy = [&](bool reweigh) {
+    const double k = options.k;
     return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
       const auto ui = static_cast<std::size_t>(i);
+      if (reweigh) {
+        const double fu = g.has_right[ui] ? z[ui + 1] - z[ui] : 0.0;
+        const double bu = g.has_left[ui] ? z[ui] - z[ui - 1] : 0.0;
+        const double fv = g.has_down[ui] ? z[static_cast<std::size_t>(g.down[ui])] - z[ui] : 0.0;
+        const double bv = g.has_up[ui] ? z[ui] - z[static_cast<std::size_t>(g.up[ui])] : 0.0;
+        wu_w[ui] = sigmoid(k * sq[ui] * (bu * bu - fu * fu));
+        wv_w[ui] = sigmoid(k * sq[ui] * (bv * bv - fv * fv));
+      }
       double t = 0.0;
       if (g.has_right[ui]) {
         const double r = sz[ui] * (z[ui + 1] - z[ui]) - hu[ui];
@@ -319,23 +330,9 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     })[0];
   };
 
-  const auto update_weights = [&] {
-    const double k = options.k;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      const double fu = g.has_right[ui] ? z[ui + 1] - z[ui] : 0.0;
-      const double bu = g.has_left[ui] ? z[ui] - z[ui - 1] : 0.0;
-      const double fv = g.has_down[ui] ? z[static_cast<std::size_t>(g.down[ui])] - z[ui] : 0.0;
-      const double bv = g.has_up[ui] ? z[ui] - z[static_cast<std::size_t>(g.up[ui])] : 0.0;
-      wu_w[ui] = sigmoid(k * sq[ui] * (bu * bu - fu * fu));
-      wv_w[ui] = sigmoid(k * sq[ui] * (bv * bv - fv * fv));
-    }
-  };
-
   BiniResult result;
   result.unknowns = static_cast<int>(n);
-  double e_prev = energy();
+  double e_prev = energy(false);
   result.energy.push_back(e_prev);
   double last_change = std::numeric_limits<double>::infinity();
   std::unique_ptr<IcSolver> ic;
@@ -356,8 +353,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       cg = solve_cg(g, s, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
     }
     result.cg_iterations += cg;
-    update_weights();
-    const double e = energy();
+    const double e = energy(true);
     if (!std::isfinite(e)) {
       throw SolverError("integrate_bini: the energy became non-finite at outer iteration " +
                         std::to_string(it));

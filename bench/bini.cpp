@@ -20,11 +20,12 @@
 // e.g. data/Fig5_owl of github.com/xucao-42/bilateral_normal_integration) with the reference's
 // parameters (k = 2, outer tolerance 1e−4, CG tolerance 1e−3, caps 150 / 5000, no prior, pixel
 // size 1) and the map decoded and used as the reference uses it (RGB, n = 2c − 1, not normalized,
-// n_z not clamped: min_normal_z −1; the axes are e3d's, see apps/integrate.cpp). MINNZ=v clamps
-// n_z at v and NORMALIZE=1 normalizes (bench/bini_reference.py --min-nz v does both). REF_DIR is
+// n_z not clamped: min_normal_z −1; the axes are e3d's, see apps/integrate.cpp). MINNZ=v
+// normalizes and clamps n_z at v (as bench/bini_reference.py --min-nz v does); NORMALIZE=1 only
+// normalizes (--normalize there). JACOBI=1 picks the Jacobi preconditioner. REF_DIR is
 // where bench/bini_reference.py wrote the reference's run: its summary.json gives the reference's
 // time for the ratio column; our depth (pixel units, NaN off the mask) is written to
-// REF_DIR/e3d_depth.npy for bench/bini_reference.py --compare. REPEATS (default 1) runs the
+// REF_DIR/e3d_depth.npy for bench/bini_compare.py. REPEATS (default 1) runs the
 // solve that many times and prints each. K=v, TOL=v, CGTOL=v and MAXOUTER=n override k, the outer
 // and CG tolerances and the outer cap.
 

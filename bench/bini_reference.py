@@ -13,7 +13,7 @@ python3-numpy, python3-scipy); the reference script itself is not part of this p
 DATA_DIR holds normal_map.png and mask.png (e.g. data/Fig5_human). The map is decoded as the
 reference's own __main__ does (cv2.imread, BGR → RGB, n = 2c/(2^bits − 1) − 1, not renormalized;
 mask = nonzero); --normalize renormalizes every normal to unit length first, which is what
-integrate_bini does. The reference is imported with stand-ins for its display-only imports
+integrate_bini does by default (normalize_normals). The reference is imported with stand-ins for its display-only imports
 (tqdm, pyvista): its function runs unchanged. Its CG iterations are counted by wrapping
 scipy.sparse.linalg.cg with a callback. Writes OUT_DIR/{depth.npy (H×W float64, NaN off the mask),
 energy.npy, normals.npy (H×W×3 float64, as passed), mask.npy} and prints one line:

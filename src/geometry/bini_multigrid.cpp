@@ -100,17 +100,20 @@ struct MgSolver::Impl {
   }
 
   // z = M⁻¹ r (one V-cycle from zero); returns r · z. The fine-level steps are fused into four
-  // passes: pre-smoothing from zero (x = ω D⁻¹ r), its residual restricted to the level-1 cells,
-  // the coarse correction, and the post-smoothing written straight into z.
-  double precondition(const System& s, const double* r, double* z, Padded& work) {
+  // passes: pre-smoothing from zero (x = ω D⁻¹ r; skipped when `presmoothed`, i.e. the caller
+  // wrote it into work while updating r), its residual restricted to the level-1 cells, the
+  // coarse correction, and the post-smoothing written straight into z.
+  double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed) {
     const Index n = g_.n;
     const float* inv = s.inv_diag.data();
     const Stencil a(g_, s);
     const Index* cell = cell_.data();
     const int nt = nt_;
     double* x = work.data();
+    if (!presmoothed) {
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) x[i] = kOmega * inv[i] * r[i];
+      for (Index i = 0; i < n; ++i) x[i] = kOmega * inv[i] * r[i];
+    }
     Level& l1 = levels_[0];
     double* b1 = l1.b.data() + l1.pad;
     std::fill(l1.b.begin(), l1.b.end(), 0.0);
@@ -127,7 +130,7 @@ struct MgSolver::Impl {
   }
 
   static constexpr int kCoarsestSweeps = 40;
-  static constexpr double kOmega = 0.8;
+  static constexpr double kOmega = MgSolver::kOmega;
 
   // A dense coarse grid. Every array holds h·w cells plus `pad` = w + 1 zeros before and after,
   // so that the 5-point stencil needs no bounds test: the right weight of the last column and
@@ -277,8 +280,9 @@ MgSolver::MgSolver(const Grid& g, int threads)
     : impl_(std::make_unique<Impl>(g, threads)), work_(g.n) {}
 MgSolver::~MgSolver() = default;
 void MgSolver::setup(const System& s) { impl_->setup(s); }
-double MgSolver::precondition(const System& s, const double* r, double* z, Padded& work) {
-  return impl_->precondition(s, r, z, work);
+double MgSolver::precondition(const System& s, const double* r, double* z, Padded& work,
+                              bool presmoothed) {
+  return impl_->precondition(s, r, z, work, presmoothed);
 }
 
 // CG preconditioned with the multigrid V-cycle. Same stopping rule as solve_cg.
@@ -308,7 +312,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   }
   const double threshold = tol * tol * bb;
   if (rr <= threshold) return 0;
-  double rz = mg.precondition(s, r.data(), zv.data(), work);
+  double rz = mg.precondition(s, r.data(), zv.data(), work, false);
   std::copy(zv.begin(), zv.end(), p.data());
   int it = 0;
   double* pp = p.data();
@@ -316,6 +320,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   double* rd = r.data();
   const double* qd = q.data();
   const double* zd = zv.data();
+  const float* inv = s.inv_diag.data();
   while (rr > threshold && it < max_iterations) {
     const double pq = apply(g, s, pp, q.data(), nt);
     if (!(pq > 0.0) || !std::isfinite(pq)) {
@@ -324,10 +329,14 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     const double alpha = rz / pq;
+    // With the V-cycle's pre-smoothing of the new r (one pass fewer; wasted on the last
+    // iteration only).
+    double* w0 = work.data();
     rr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
       xd[i] += alpha * pp[i];
       rd[i] -= alpha * qd[i];
       acc[0] += rd[i] * rd[i];
+      w0[i] = MgSolver::kOmega * inv[i] * rd[i];
     })[0];
     ++it;
     if (!std::isfinite(rr)) {
@@ -335,7 +344,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     if (rr <= threshold) break;
-    const double rz_new = mg.precondition(s, rd, zv.data(), work);
+    const double rz_new = mg.precondition(s, rd, zv.data(), work, true);
     const double beta = rz_new / rz;
     rz = rz_new;
     if (!(rz > 0.0)) break;

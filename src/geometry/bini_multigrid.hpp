@@ -33,8 +33,12 @@ class MgSolver {
   MgSolver& operator=(const MgSolver&) = delete;
   // Builds the coarse operators from the fine system (call after the weights change).
   void setup(const System& s);
-  // z = M⁻¹ r (one V-cycle from zero); returns r · z.
-  double precondition(const System& s, const double* r, double* z, Padded& work);
+  // Damping of the Jacobi smoother.
+  static constexpr double kOmega = 0.8;
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z. With `presmoothed`, work already holds the
+  // first smoothing step, work[i] = kOmega · inv_diag[i] · r[i] (solve_cg_mg fuses it into its
+  // update of r).
+  double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed);
   CgWork& work() { return work_; }
 
  private:

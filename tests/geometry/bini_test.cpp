@@ -6,8 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <numbers>
+#include <string>
 #include <vector>
 
 #include "core/camera.hpp"
@@ -519,6 +521,51 @@ TEST(Bini, BackFacingNormalsAreClamped) {
   for (const float v : r.depth.data()) EXPECT_TRUE(std::isfinite(v));
 }
 
+// Scaled form without a clamp (min_normal_z = −1, Cao et al.'s code): a back-facing normal asks
+// for the slope n_x / n_z as it is, sign included; the literal form refuses a clamp ≤ 0.
+TEST(Bini, UnclampedScaledFormKeepsTheSignOfNz) {
+  BiniInput in = flat_input(16, 16);
+  for (std::size_t i = 0; i < in.normals.pixel_count(); ++i) {
+    in.normals.data()[3 * i + 0] = 0.6f;
+    in.normals.data()[3 * i + 2] = -0.8f;
+  }
+  BiniOptions o;
+  o.min_normal_z = -1.0;
+  const BiniResult r = integrate_bini(in, o);
+  EXPECT_NEAR(r.depth.at(5, 8) - r.depth.at(5, 7), 0.6 / -0.8, 1e-3);
+  o.scale_by_normal_z = false;
+  EXPECT_THROW((void)integrate_bini(in, o), InputError);
+  o = {};
+  o.min_normal_z = -1.5;
+  EXPECT_THROW((void)integrate_bini(in, o), InputError);
+}
+
+// normalize_normals off: each pixel's terms weigh |n|², as in Cao et al.'s code. Doubling every
+// normal of a non-integrable field then multiplies the energy by about 4 (not exactly: the
+// weights' sigmoids see the n_z-scaled differences, 2× larger) and barely moves the depth; with
+// normalization nothing changes.
+TEST(Bini, UnnormalizedNormalsWeighTheirLengthSquared) {
+  BiniInput in = flat_input(24, 24);
+  for (int y = 0; y < 24; ++y) {
+    for (int x = 0; x < 24; ++x) {
+      const Eigen::Vector3d n = Eigen::Vector3d(0.3 * std::sin(y / 3.0), 0.2, 1.0).normalized();
+      for (int c = 0; c < 3; ++c) in.normals.at(y, x, c) = static_cast<float>(n[c]);
+    }
+  }
+  BiniInput twice = in;
+  for (float& v : twice.normals.data()) v *= 2.0f;
+  for (const bool normalize : {true, false}) {
+    BiniOptions o;
+    o.normalize_normals = normalize;
+    const BiniResult a = integrate_bini(in, o);
+    const BiniResult b = integrate_bini(twice, o);
+    ASSERT_GT(a.energy.back(), 1e-3);
+    EXPECT_NEAR(b.energy.back() / a.energy.back(), normalize ? 1.0 : 4.0, normalize ? 1e-6 : 1e-2);
+    EXPECT_NEAR(b.depth.at(12, 12) - b.depth.at(12, 0), a.depth.at(12, 12) - a.depth.at(12, 0),
+                1e-3);
+  }
+}
+
 TEST(Bini, NonConvergenceIsASolverError) {
   SphereFixture s;
   BiniInput in = input_from(s.gb);
@@ -591,6 +638,51 @@ TEST(Bini, PreconditionersAgree) {
       EXPECT_NEAR(results[k].energy.back(), results[0].energy.back(),
                   0.01 * results[0].energy.back())
           << "preconditioner " << k;
+    }
+  }
+}
+
+// Fixed-block reductions: the bytes do not depend on the thread count. The map (200×200 = 40,000
+// pixels) is above the size from which the loops use threads; wavy normals with a crease so that
+// the weights move, with and without a prior.
+TEST(Bini, ThreadCountDoesNotChangeBytes) {
+  const int size = 200;
+  BiniInput in = flat_input(size, size);
+  for (int y = 0; y < size; ++y) {
+    for (int x = 0; x < size; ++x) {
+      const double sx = x < size / 2 ? 0.3 * std::sin(x / 7.0) : -0.5;
+      const Eigen::Vector3d n = Eigen::Vector3d(sx, 0.2 * std::cos(y / 11.0), 1.0).normalized();
+      for (int c = 0; c < 3; ++c) in.normals.at(y, x, c) = static_cast<float>(n[c]);
+    }
+  }
+  for (const bool prior : {false, true}) {
+    if (prior) {
+      in.prior_depth = Image(size, size, 1);
+      for (int y = 0; y < size; ++y) {
+        for (int x = 0; x < size; ++x) in.prior_depth.at(y, x) = static_cast<float>(0.01 * x);
+      }
+    }
+    for (const auto pc : {BiniPreconditioner::kJacobi, BiniPreconditioner::kMultigrid}) {
+      SCOPED_TRACE(std::string(prior ? "prior, " : "no prior, ") +
+                   (pc == BiniPreconditioner::kJacobi ? "Jacobi" : "multigrid"));
+      BiniOptions o;
+      o.preconditioner = pc;
+      o.throw_on_max_iterations = false;
+      o.max_outer_iterations = 20;
+      o.threads = 1;
+      const BiniResult one = integrate_bini(in, o);
+      o.threads = 2;
+      const BiniResult two = integrate_bini(in, o);
+      EXPECT_GT(one.cg_iterations, 0);
+      EXPECT_EQ(one.cg_iterations, two.cg_iterations);
+      EXPECT_EQ(one.energy, two.energy);
+      const auto same_bytes = [](const Image& a, const Image& b) {
+        return a.data().size() == b.data().size() &&
+               std::memcmp(a.data().data(), b.data().data(), a.data().size() * sizeof(float)) == 0;
+      };
+      EXPECT_TRUE(same_bytes(one.depth, two.depth));
+      EXPECT_TRUE(same_bytes(one.w_u, two.w_u));
+      EXPECT_TRUE(same_bytes(one.w_v, two.w_v));
     }
   }
 }

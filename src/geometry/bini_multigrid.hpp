@@ -1,0 +1,55 @@
+#pragma once
+// The multigrid preconditioner of integrate_bini (BiniPreconditioner::kMultigrid) and the CG that
+// uses it. Internal to geometry/bini.cpp; see bini_system.hpp.
+
+#include <cstddef>
+#include <memory>
+#include <vector>
+
+#include "geometry/bini_system.hpp"
+
+namespace e3d::bini_detail {
+
+// Unsmoothed-aggregation multigrid on the pixel grid, as a CG preconditioner: level l + 1
+// aggregates 2×2 cells of level l (piecewise-constant prolongation P), and its operator is the
+// Galerkin P^T A P, which is again a weighted 4-neighbour graph Laplacian plus a diagonal: the
+// edge weights crossing between two aggregates add up, those inside one cancel, λ adds up.
+// Level 0 is the compact foreground system; coarser levels are dense grids (empty cells have
+// diagonal 0 and stay 0). V-cycle: 1 damped-Jacobi sweep (ω = 0.8) before and after, 40 on the
+// coarsest level; symmetric, so CG can use it.
+// The vectors of solve_cg_mg, allocated once per integration rather than once per outer
+// iteration (their page faults and zero fills were ~5% of a 512² solve).
+struct CgWork {
+  Padded p, work, xp;
+  std::vector<double> r, q, zv;
+  explicit CgWork(Index n) : p(n), work(n), xp(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
+};
+
+class MgSolver {
+ public:
+  MgSolver(const Grid& g, int threads);
+  ~MgSolver();
+  MgSolver(const MgSolver&) = delete;
+  MgSolver& operator=(const MgSolver&) = delete;
+  // Builds the coarse operators from the fine system (call after the weights change).
+  void setup(const System& s);
+  // Damping of the Jacobi smoother.
+  static constexpr double kOmega = 0.8;
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z. With `presmoothed`, work already holds the
+  // first smoothing step, work[i] = kOmega · inv_diag[i] · r[i] (solve_cg_mg fuses it into its
+  // update of r).
+  double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed);
+  CgWork& work() { return work_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  CgWork work_;
+};
+
+// CG preconditioned with the multigrid V-cycle, from the given x, stopping at
+// ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s).
+int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
+                std::vector<double>& x, double tol, int max_iterations, int nt);
+
+}  // namespace e3d::bini_detail

@@ -16,7 +16,8 @@
 // background, the background being what `elevate3d render` and common tools write there: colour
 // white (1, 1, 1) or black (0, 0, 0) (neither encodes a visible unit normal), a zero-length
 // normal (EXR zeros, mid-grey PNG), or alpha < 0.5 when the file has alpha.
-// Units. With --camera cameras.json --view N (written by `elevate3d render`), the pixel size is
+// Units. With --camera cameras.json --view N (written by `elevate3d render` or a refine run, or a
+// run's views.json or directory: core/camera_json.hpp), the pixel size is
 // the camera's: depth in world units of the rendered (normalized) frame, the --mesh in that frame,
 // the same world as cameras.json's cameras. Otherwise depth = pixel units × --pixel-size S
 // (default 1), and the --mesh is in view coordinates: x right, y up, z toward the viewer
@@ -42,6 +43,7 @@
 
 #include "apps/commands.hpp"
 #include "core/camera.hpp"
+#include "core/camera_json.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
 #include "geometry/bini.hpp"
@@ -156,45 +158,13 @@ DecodedNormals decode_normals(const std::string& path, const std::string& conven
 }
 
 Camera read_camera(const std::string& path, int view, const Image& like) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open '" + path + "': no such file or unreadable");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError("--camera '" + path + "' is not valid JSON: " + e.what());
-  }
-  const nlohmann::json* list = &j;
-  if (j.is_object() && j.contains("cameras")) list = &j["cameras"];
-  if (!list->is_array() || list->empty()) {
-    throw InputError("--camera '" + path +
-                     "' holds no \"cameras\" list; give the cameras.json `elevate3d render` "
-                     "writes");
-  }
-  if (view < 0 || static_cast<std::size_t>(view) >= list->size()) {
+  const std::vector<NamedCamera> cameras = read_cameras(path);
+  if (view < 0 || static_cast<std::size_t>(view) >= cameras.size()) {
     throw InputError("--view " + std::to_string(view) + " is not in '" + path + "', which has " +
-                     std::to_string(list->size()) + " camera(s): 0 … " +
-                     std::to_string(list->size() - 1));
+                     std::to_string(cameras.size()) + " camera(s): 0 … " +
+                     std::to_string(cameras.size() - 1));
   }
-  const nlohmann::json& c = (*list)[static_cast<std::size_t>(view)];
-  Camera camera;
-  try {
-    camera.yaw_deg = c.at("yaw_deg").get<double>();
-    camera.pitch_deg = c.at("pitch_deg").get<double>();
-    camera.distance = c.at("distance").get<double>();
-    camera.half_extent = c.at("half_extent").get<double>();
-    camera.width = c.at("width").get<int>();
-    camera.height = c.at("height").get<int>();
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError("--camera '" + path + "', camera " + std::to_string(view) +
-                     ": missing or malformed field (" + e.what() + ")");
-  }
-  if (!(std::isfinite(camera.yaw_deg) && std::isfinite(camera.pitch_deg) && camera.distance > 0.0 &&
-        std::isfinite(camera.distance) && camera.half_extent > 0.0 &&
-        std::isfinite(camera.half_extent))) {
-    throw InputError("--camera '" + path + "', camera " + std::to_string(view) +
-                     ": angles must be finite, distance and half_extent positive");
-  }
+  const Camera camera = cameras[static_cast<std::size_t>(view)].camera;
   if (camera.width != like.width() || camera.height != like.height()) {
     throw InputError("--camera '" + path + "', camera " + std::to_string(view) + " is " +
                      std::to_string(camera.width) + "×" + std::to_string(camera.height) +
@@ -402,8 +372,9 @@ Command add_integrate(CLI::App& app) {
   app.add_option("--mesh", args->mesh, "Also write the integrated surface (.ply, .glb or .obj)");
   app.add_option("--weights", args->weights,
                  "Folder for w_u.png, w_v.png (16 bit) and filter_mask.png (created if missing)");
-  CLI::Option* camera =
-      app.add_option("--camera", args->camera, "cameras.json of `elevate3d render`");
+  CLI::Option* camera = app.add_option("--camera", args->camera,
+                                       "cameras.json of `elevate3d render` or of a refine run "
+                                       "directory, a run's views.json, or the run directory");
   CLI::Option* view = app.add_option("--view", args->view, "Index of the camera in --camera");
   CLI::Option* size = app.add_option("--pixel-size", args->pixel_size,
                                      "Units per pixel when there is no camera (default 1)");

@@ -176,14 +176,6 @@ bool has_any_texture(const Mesh& m) {
 
 // ---- Writing the run directory.
 
-void write_text(const fs::path& path, const std::string& text) {
-  write_file_atomically(path, std::span<const char>(text.data(), text.size()));
-}
-
-void write_json(const fs::path& path, const nlohmann::json& j) {
-  write_text(path, j.dump(2) + "\n");
-}
-
 constexpr const char* kRefinedRaw = "refined.rawimg";
 constexpr const char* kReferenceRaw = "reference.rawimg";
 constexpr const char* kReferenceDepthRaw = "reference_depth.rawimg";
@@ -382,16 +374,13 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
     std::error_code ec;
     fs::remove(folder(v) / kMeshRaw, ec);
   }
+  // A run killed after its checkpoint but before views.json or cameras.json ends with all three.
+  write_run_records(loop.run_dir, loop.checkpoint);
 }
 
-// checkpoint.json (everything a resume needs besides the view folders) and views.json (for
-// people and scripts), both rewritten after every view.
-void write_checkpoint(const Loop& loop) {
-  write_json(loop.run_dir / "checkpoint.json", checkpoint_to_json(loop.checkpoint));
-  nlohmann::json views = nlohmann::json::array();
-  for (const CheckpointView& v : loop.checkpoint.views) views.push_back(record_to_json(v.record));
-  write_json(loop.run_dir / "views.json", views);
-}
+// checkpoint.json (everything a resume needs besides the view folders), views.json and
+// cameras.json, rewritten after every view.
+void write_checkpoint(const Loop& loop) { write_run_records(loop.run_dir, loop.checkpoint); }
 
 void finish_view(Loop& loop, const RefineViewRecord& rec, const Camera& camera, bool has_patch) {
   loop.checkpoint.views.push_back({rec, camera, has_patch});

@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "core/atomic_write.hpp"
+#include "core/camera_json.hpp"
 #include "core/error.hpp"
 
 namespace e3d {
@@ -25,6 +26,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// 2: cameras in the one camera format (core/camera_json.hpp: yaw_deg, pitch_deg, ...).
+constexpr int kCheckpointFormat = 2;
 constexpr std::uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
 constexpr std::uint64_t kFnvPrime = 0x100000001b3ULL;
 
@@ -340,23 +343,6 @@ Mesh read_raw_mesh(const fs::path& path) {
   return m;
 }
 
-nlohmann::json camera_to_json(const Camera& c) {
-  return {{"yaw", c.yaw_deg},       {"pitch", c.pitch_deg},
-          {"distance", c.distance}, {"half_extent", c.half_extent},
-          {"width", c.width},       {"height", c.height}};
-}
-
-Camera camera_from_json(const nlohmann::json& j) {
-  Camera c;
-  c.yaw_deg = j.at("yaw").get<double>();
-  c.pitch_deg = j.at("pitch").get<double>();
-  c.distance = j.at("distance").get<double>();
-  c.half_extent = j.at("half_extent").get<double>();
-  c.width = j.at("width").get<int>();
-  c.height = j.at("height").get<int>();
-  return c;
-}
-
 nlohmann::json record_to_json(const RefineViewRecord& r) {
   nlohmann::json j;
   j["order"] = r.order;
@@ -412,7 +398,7 @@ nlohmann::json checkpoint_to_json(const RunCheckpoint& c) {
     j["has_patch"] = v.has_patch;
     views.push_back(std::move(j));
   }
-  return {{"format", 1},
+  return {{"format", kCheckpointFormat},
           {"next_order", c.next_order},
           {"refined_count", c.refined_count},
           {"geometry_changed", c.geometry_changed},
@@ -422,9 +408,29 @@ nlohmann::json checkpoint_to_json(const RunCheckpoint& c) {
           {"views", std::move(views)}};
 }
 
+void write_run_records(const fs::path& run_dir, const RunCheckpoint& checkpoint) {
+  auto write_json = [&](const char* name, const nlohmann::json& j) {
+    const std::string text = j.dump(2) + "\n";
+    write_file_atomically(run_dir / name, std::span<const char>(text.data(), text.size()));
+  };
+  write_json("checkpoint.json", checkpoint_to_json(checkpoint));
+  nlohmann::json views = nlohmann::json::array();
+  std::vector<NamedCamera> cameras;
+  for (const CheckpointView& v : checkpoint.views) {
+    nlohmann::json j = record_to_json(v.record);
+    if (v.record.type != RefineType::kSkip) {
+      j["camera"] = camera_to_json(v.camera);
+      cameras.push_back({v.record.folder, v.camera});
+    }
+    views.push_back(std::move(j));
+  }
+  write_json("views.json", views);
+  write_json("cameras.json", cameras_to_json(cameras, nlohmann::json()));
+}
+
 RunCheckpoint checkpoint_from_json(const nlohmann::json& j, const std::string& what) {
   try {
-    if (get_int(j, "format", what) != 1) {
+    if (get_int(j, "format", what) != kCheckpointFormat) {
       throw InputError(what + ": written by another version of elevate3d (format " +
                        std::to_string(j.at("format").get<int>()) + ")");
     }
@@ -438,7 +444,8 @@ RunCheckpoint checkpoint_from_json(const nlohmann::json& j, const std::string& w
     for (const nlohmann::json& v : j.at("views")) {
       CheckpointView cv;
       cv.record = record_from_json(v);
-      cv.camera = camera_from_json(v.at("camera"));
+      cv.camera =
+          camera_from_json(v.at("camera"), what + ", view " + std::to_string(c.views.size()));
       cv.has_patch = v.at("has_patch").get<bool>();
       c.views.push_back(std::move(cv));
     }

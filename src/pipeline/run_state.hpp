@@ -7,6 +7,9 @@
 //                    (mesh_fingerprint) and the resolved config's fingerprint (config_fingerprint)
 //   checkpoint.json  written atomically after every view (skipped ones too, since they advance the
 //                    planner): RunCheckpoint below
+//   views.json       the view records (RefineViewRecord), refined ones with their camera
+//   cameras.json     the refined views' cameras (core/camera_json.hpp), for `render --cameras`
+//                    and `integrate --camera`
 //   NN_yaw_pitch/    a finished view's folder (written atomically, before the checkpoint that
 //                    lists it), holding besides the PNG/EXR/PLY files for people the exact state
 //                    the loop carries on from it, in the raw formats of
@@ -74,8 +77,6 @@ void write_raw_image(const std::filesystem::path& path, const Image& image);
 void write_raw_mesh(const std::filesystem::path& path, const Mesh& mesh);
 [[nodiscard]] Mesh read_raw_mesh(const std::filesystem::path& path);
 
-[[nodiscard]] nlohmann::json camera_to_json(const Camera& camera);
-[[nodiscard]] Camera camera_from_json(const nlohmann::json& j);
 [[nodiscard]] nlohmann::json record_to_json(const RefineViewRecord& record);
 [[nodiscard]] RefineViewRecord record_from_json(const nlohmann::json& j);
 
@@ -97,6 +98,10 @@ struct RunCheckpoint {
 };
 
 [[nodiscard]] nlohmann::json checkpoint_to_json(const RunCheckpoint& checkpoint);
+// Writes, each atomically, checkpoint.json (for resuming), views.json (the view records, for
+// people and scripts; a refined view's record carries its "camera") and cameras.json (the
+// refined views' cameras in the one camera format, core/camera_json.hpp, named by folder).
+void write_run_records(const std::filesystem::path& run_dir, const RunCheckpoint& checkpoint);
 // Throws InputError naming `what` (the file) for a malformed checkpoint.
 [[nodiscard]] RunCheckpoint checkpoint_from_json(const nlohmann::json& j, const std::string& what);
 

@@ -46,3 +46,8 @@ add_dependencies(test_batch_cli elevate3d)
 e3d_add_test(test_hard_stops_cli SOURCES hard_stop_cli_test.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_hard_stops_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_hard_stops_cli elevate3d)
+# The one camera format: a refine run's cameras through `render --cameras` and `integrate --camera`
+# (issue 17).
+e3d_add_test(test_cameras_cli SOURCES cameras_cli_test.cpp LIBS elevate3d_core)
+target_compile_definitions(test_cameras_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
+add_dependencies(test_cameras_cli elevate3d)

@@ -42,7 +42,9 @@ void free_pixels(void* p, std::size_t bytes) noexcept {
 
 }  // namespace detail
 
-Image::Image(int height, int width, int channels, float fill) {
+namespace {
+
+RasterShape checked_image_shape(int height, int width, int channels) {
   if (height <= 0 || width <= 0) {
     throw InputError("image size " + std::to_string(width) + "x" + std::to_string(height) +
                      " is not positive");
@@ -51,15 +53,17 @@ Image::Image(int height, int width, int channels, float fill) {
     throw InputError("image with " + std::to_string(channels) +
                      " channels is not supported (1, 3 or 4)");
   }
-  if (static_cast<std::size_t>(height) * static_cast<std::size_t>(width) > kMaxPixels) {
+  if (static_cast<std::size_t>(height) * static_cast<std::size_t>(width) > Image::kMaxPixels) {
     throw InputError("image size " + std::to_string(width) + "x" + std::to_string(height) +
                      " exceeds the limit of 16384x16384 pixels");
   }
-  height_ = height;
-  width_ = width;
-  channels_ = channels;
-  pixels_.assign(pixel_count() * static_cast<std::size_t>(channels), fill);
+  return {height, width, channels};
 }
+
+}  // namespace
+
+Image::Image(int height, int width, int channels, float fill)
+    : Raster(checked_image_shape(height, width, channels), fill) {}
 
 cv::Mat to_mat(const Image& image) {
   if (image.empty()) return {};

@@ -22,20 +22,18 @@ void require_same_shape(const Latent& a, const Latent& b, const char* what) {
   }
 }
 
-}  // namespace
-
-Latent::Latent(int height, int width, int channels, float fill) {
+RasterShape checked_latent_shape(int height, int width, int channels) {
   if (height <= 0 || width <= 0 || channels <= 0) {
     throw InputError("Latent: dimensions must be positive, got " + std::to_string(height) + "x" +
                      std::to_string(width) + "x" + std::to_string(channels));
   }
-  height_ = height;
-  width_ = width;
-  channels_ = channels;
-  data_.assign(static_cast<std::size_t>(height) * static_cast<std::size_t>(width) *
-                   static_cast<std::size_t>(channels),
-               fill);
+  return {height, width, channels};
 }
+
+}  // namespace
+
+Latent::Latent(int height, int width, int channels, float fill)
+    : Raster(checked_latent_shape(height, width, channels), fill) {}
 
 bool same_shape(const Latent& a, const Latent& b) {
   return a.height() == b.height() && a.width() == b.width() && a.channels() == b.channels();

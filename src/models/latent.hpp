@@ -1,6 +1,6 @@
 #pragma once
 // Latent: an H×W×C float32 tensor, the value a LatentCodec produces and a VelocityModel consumes.
-// Stored row-major and interleaved like e3d::Image (index ((y · W) + x) · C + c), but with any
+// The same storage as e3d::Image (core/raster.hpp: row-major, interleaved), but with any
 // channel count ≥ 1: FLUX's VAE latents have 16 channels, the built-in pixel codec's have 3.
 // Latent is a value type: copying copies the data. The arithmetic helpers below require equal
 // shapes and throw InputError otherwise.
@@ -10,44 +10,17 @@
 #include <vector>
 
 #include "core/image.hpp"
+#include "core/raster.hpp"
 
 namespace e3d {
 
-class Latent {
+class Latent : public Raster {
  public:
   Latent() = default;
   // Throws InputError when a dimension is not positive.
   Latent(int height, int width, int channels, float fill = 0.0f);
 
-  [[nodiscard]] int height() const { return height_; }
-  [[nodiscard]] int width() const { return width_; }
-  [[nodiscard]] int channels() const { return channels_; }
-  [[nodiscard]] bool empty() const { return data_.empty(); }
-  [[nodiscard]] std::size_t size() const { return data_.size(); }
-
-  [[nodiscard]] float& at(int y, int x, int c = 0) { return data_[index(y, x, c)]; }
-  [[nodiscard]] float at(int y, int x, int c = 0) const { return data_[index(y, x, c)]; }
-  // Pointer to the C channels of pixel (y, x).
-  [[nodiscard]] float* pixel(int y, int x) { return data_.data() + index(y, x, 0); }
-  [[nodiscard]] const float* pixel(int y, int x) const { return data_.data() + index(y, x, 0); }
-
-  [[nodiscard]] std::span<float> data() { return data_; }
-  [[nodiscard]] std::span<const float> data() const { return data_; }
-
   friend bool operator==(const Latent&, const Latent&) = default;
-
- private:
-  [[nodiscard]] std::size_t index(int y, int x, int c) const {
-    return (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_) +
-            static_cast<std::size_t>(x)) *
-               static_cast<std::size_t>(channels_) +
-           static_cast<std::size_t>(c);
-  }
-
-  int height_ = 0;
-  int width_ = 0;
-  int channels_ = 0;
-  std::vector<float> data_;
 };
 
 // True when a and b have the same height, width and channel count.

@@ -234,15 +234,16 @@ TEST_F(BatchCli, AKilledShardResumesToTheSameOutputsAndAChangedFileRedoesItsObje
 }
 
 TEST_F(BatchCli, AnObjectPastItsTimeLimitIsStoppedAndRecordedAndTheOthersFinish) {
-  // "slow" asks for 512-px views (tens of seconds each even on an idle machine) through its
-  // manifest line; the small one takes a few seconds. The limit stops the first alone.
+  // "slow" asks for 1024-px views (over a minute each for the built-in sampler even on an idle
+  // machine) through its manifest line; the small one takes a few seconds (6-7 s on the loaded
+  // 2-core machine). The limit, 40 s, stops the first alone, with room for a slow machine.
   write_objects({"small", "slow"});
   write_text(
       dir_ / "in" / "list.txt",
-      "small.glb\nslow.glb run.resolution=512 run.max_views=8 views.scoring_resolution=128\n");
+      "small.glb\nslow.glb run.resolution=1024 run.max_views=8 views.scoring_resolution=128\n");
   const fs::path out = dir_ / "out";
   const auto r = run_cli("batch " + quoted(dir_ / "in" / "list.txt") + " -o " + quoted(out) +
-                         kTiny + " --timeout-per-object 15");
+                         kTiny + " --timeout-per-object 40");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_EQ(read_json(out / "assets" / "small" / "record.json")["status"], "ok") << r.out;
   const json slow = read_json(out / "assets" / "slow" / "record.json");
@@ -252,7 +253,7 @@ TEST_F(BatchCli, AnObjectPastItsTimeLimitIsStoppedAndRecordedAndTheOthersFinish)
   EXPECT_EQ(f["stage"], "timeout");
   EXPECT_EQ(f["model"], "full");
   const std::string message = f["message"];
-  EXPECT_NE(message.find("exceeded the time limit of 15 s per object during refine"),
+  EXPECT_NE(message.find("exceeded the time limit of 40 s per object during refine"),
             std::string::npos)
       << message;
   EXPECT_NE(f["view"].get<std::string>().find("view 1"), std::string::npos) << f.dump();

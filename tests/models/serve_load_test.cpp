@@ -177,8 +177,7 @@ TEST_F(ServeLoad, AFullQueueIsRefusedWith503BeforeTheBodyAndTheClientRetriesAfte
   opener.join();
   ASSERT_EQ(r.outputs.size(), 1u);
   EXPECT_EQ(r.outputs[0].shape, (std::vector<std::int64_t>{1, 3, 8, 8}));
-  EXPECT_GE(waited, 1.0);
-  EXPECT_LT(waited, 30.0);
+  EXPECT_GE(waited, 1.0);  // the Retry-After of 1 s was honoured (no upper bound: no clock limits)
   const ServeStats s = server_->stats();
   EXPECT_EQ(s.refused_busy, 2);  // the headers-only request and the client's first attempt
   EXPECT_EQ(s.calls, 2);         // the background call and the client's retry
@@ -194,7 +193,6 @@ TEST_F(ServeLoad, TheClientGivesUpAfterItsRetriesWithTheServersMessage) {
   RemoteClientOptions co = client_options(1);
   co.max_retry_wait_s = 0.05;  // the cap applies to Retry-After too
   const OipClient client(co);
-  const auto t0 = Clock::now();
   try {
     (void)client.infer("normals", normals_request());
     ADD_FAILURE() << "a call to a full server succeeded";
@@ -202,7 +200,7 @@ TEST_F(ServeLoad, TheClientGivesUpAfterItsRetriesWithTheServersMessage) {
     EXPECT_EQ(e.status(), 503);
     EXPECT_NE(std::string(e.what()).find("server busy"), std::string::npos) << e.what();
   }
-  EXPECT_LT(seconds_since(t0), 0.9);  // capped: the Retry-After of 1 s was not waited
+  // One retry was made (the cap's arithmetic is RetryWait's test below: no clock in tests).
   EXPECT_EQ(server_->stats().refused_busy, 2);
 }
 
@@ -224,8 +222,7 @@ TEST_F(ServeLoad, ACallThatWaitsPastTheRequestTimeoutGivesUpItsPlace) {
     EXPECT_NE(std::string(e.what()).find("request timeout of 0.3"), std::string::npos) << e.what();
   }
   const double waited = seconds_since(t0);
-  EXPECT_GE(waited, 0.29);
-  EXPECT_LT(waited, 10.0);
+  EXPECT_GE(waited, 0.29);  // it waited its timeout (no upper bound: no clock limits in tests)
   const ServeStats s = server_->stats();
   EXPECT_EQ(s.timed_out, 1);
   EXPECT_EQ(s.refused_busy, 0);  // it was admitted to the queue, then timed out there

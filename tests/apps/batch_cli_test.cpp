@@ -256,9 +256,10 @@ TEST_F(BatchCli, AnObjectPastItsTimeLimitIsStoppedAndRecordedAndTheOthersFinish)
   EXPECT_NE(message.find("exceeded the time limit of 40 s per object during refine"),
             std::string::npos)
       << message;
-  EXPECT_NE(f["view"].get<std::string>().find("view 1"), std::string::npos) << f.dump();
+  // Which view it was in depends on the machine's speed; that it names one does not.
+  EXPECT_EQ(f["view"].get<std::string>().rfind("view ", 0), 0u) << f.dump();
   EXPECT_FALSE(fs::exists(out / "assets" / "slow" / "full" / "run" / "refined.glb"));
-  EXPECT_NE(r.out.find("slow / full: timeout FAILED at view 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("slow / full: timeout FAILED at view "), std::string::npos) << r.out;
 }
 
 }  // namespace

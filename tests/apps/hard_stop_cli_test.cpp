@@ -233,22 +233,28 @@ fs::path* HardStops::ref_ = nullptr;
 
 TEST_F(HardStops, KilledInsideFusionAndAgainWhileResumingGivesTheSameResults) {
   // The reference's own timings of its second view: the kill is aimed at the middle of that
-  // view's fusion, counted from the moment its first view's checkpoint appeared.
+  // view's fusion, counted from the moment its first view's checkpoint appeared. The reference ran
+  // beside other tests and this run may not (a CI machine finished the view inside the aim), so a
+  // kill that came after the view is tried again at half the delay, down to none (a kill at the
+  // start of the second view); every try that stops the run inside the second view is a trial.
   const auto views = nlohmann::json::parse(bytes_of(*ref_ / "out_run" / "views.json"));
   ASSERT_EQ(views.size(), 2u);
   const auto& s = views[1]["seconds"];
   const double before = s.value("plan", 0.0) + s.value("render", 0.0) + s.value("sampler", 0.0) +
                         s.value("normals", 0.0) + s.value("bini", 0.0);
-  const double aim = before + 0.5 * s.value("fusion", 0.0);
+  double aim = before + 0.5 * s.value("fusion", 0.0);
   const fs::path d = trial("fusion");
-  {
+  bool inside = false;
+  for (int attempt = 0; attempt < 6 && !inside; ++attempt, aim = attempt < 5 ? aim / 2 : 0.0) {
+    fs::remove_all(d / "out_run");
+    fs::remove(d / "out.glb");
     Child c(run(d) + kArgs, d / "log");
-    ASSERT_TRUE(c.wait_for([&] { return fs::exists(d / "out_run" / "checkpoint.json"); },
-                           std::chrono::duration_cast<Clock::duration>(
-                               std::chrono::duration<double>(aim))));
-    ASSERT_TRUE(c.kill());
+    const bool running = c.wait_for([&] { return fs::exists(d / "out_run" / "checkpoint.json"); },
+                                    std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(aim)));
+    inside = running && c.kill() && !fs::exists(d / "out_run" / "01_+090_+00");
   }
-  EXPECT_FALSE(fs::exists(d / "out_run" / "01_+090_+00")) << "the kill came after the view";
+  ASSERT_TRUE(inside) << "every kill came after the second view";
   {
     // The resume redoes the second view; killed the moment it starts writing a file.
     Child c(run(d) + kArgs + " --resume", d / "log2");

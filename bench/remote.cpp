@@ -26,9 +26,9 @@
 #include <httplib.h>
 
 #include "diffusion/sampler.hpp"
-#include "models/remote/client.hpp"
+#include "serving/client.hpp"
 #include "models/remote/contract.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 #include "models/remote/server.hpp"
 
 namespace {

@@ -22,8 +22,8 @@
 #include <thread>
 #include <vector>
 
-#include "models/remote/client.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/client.hpp"
+#include "serving/protocol.hpp"
 #include "models/remote/server.hpp"
 
 namespace {

@@ -12,7 +12,7 @@
 #include "core/camera.hpp"
 #include "core/error.hpp"
 #include "core/primitives.hpp"
-#include "models/remote/client.hpp"
+#include "serving/client.hpp"
 #include "models/remote/contract.hpp"
 #include "render/depth_control.hpp"
 #include "render/gbuffer.hpp"

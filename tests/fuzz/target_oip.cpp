@@ -6,7 +6,7 @@
 
 #include "core/error.hpp"
 #include "fuzz/targets.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 #include "models/remote/server.hpp"
 
 namespace e3d::fuzz {

@@ -25,9 +25,9 @@
 #include "diffusion/sampler.hpp"
 #include "models/luminance_relief.hpp"
 #include "models/pixel_codec.hpp"
-#include "models/remote/client.hpp"
+#include "serving/client.hpp"
 #include "models/remote/contract.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 #include "models/remote/remote_backend.hpp"
 #include "models/remote/server.hpp"
 

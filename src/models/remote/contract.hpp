@@ -50,7 +50,7 @@
 
 #include "core/image.hpp"
 #include "models/latent.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 
 namespace e3d {
 

@@ -34,7 +34,7 @@
 #include "core/image.hpp"
 #include "models/latent_codec.hpp"
 #include "models/normal_predictor.hpp"
-#include "models/remote/client.hpp"
+#include "serving/client.hpp"
 #include "models/remote/contract.hpp"
 #include "models/velocity_model.hpp"
 

@@ -12,8 +12,8 @@
 #include "models/luminance_relief.hpp"
 #include "models/pixel_codec.hpp"
 #include "models/remote/contract.hpp"
-#include "models/remote/protocol.hpp"
-#include "models/remote/server_http.hpp"
+#include "serving/protocol.hpp"
+#include "serving/transport.hpp"
 
 namespace e3d {
 

@@ -21,7 +21,7 @@
 // route 404; a body above max_request_bytes 413 (from its Content-Length, before the body is
 // read); a model failure 500. A request never takes the server down.
 //
-// Under load (issue 19; the HTTP side is server_http.hpp): at most `threads` inference calls run
+// Under load (issue 19; the HTTP side is serving/transport.hpp): at most `threads` inference calls run
 // at once and at most `max_queue` more wait; beyond that a call is answered 503 with Retry-After
 // at once, as is one that waited longer than request_timeout_s for a slot. Reads and writes on a
 // connection give up after io_timeout_s without progress.
@@ -43,44 +43,18 @@
 
 #include "models/builtin_prior.hpp"
 #include "models/patch_prior.hpp"
+#include "serving/transport.hpp"
 
 namespace e3d {
 
-class ServeTransport;
-
-struct ServeOptions {
-  std::string host = "127.0.0.1";  // loopback by default: put a proxy in front to expose it
-  int port = 8000;                 // 0: a free port (bind() returns it)
-  std::size_t max_request_bytes = std::size_t{512} << 20;
-  int threads = 4;     // inference calls run at once (each uses OpenMP inside)
-  int max_queue = 16;  // inference calls that may wait for one of them; more are answered 503
-  double request_timeout_s = 120.0;  // the longest a call waits for a slot (then 503)
-  double io_timeout_s = 30.0;        // a read or write on a connection without progress
+// What `serve` runs: the HTTP side's options (serving/transport.hpp) and the built-in models'.
+struct ServeOptions : TransportOptions {
   // The built-in models (the builtin backend's defaults, backends/backend.hpp).
   int working_downsample = 1;
   std::vector<int> self_exemplar_factors = {2, 4, 8};
   PatchPriorOptions patch = builtin_patch_defaults();
   int prior_cache = 4;
   std::string bearer_token;  // when set, every request must carry "Authorization: Bearer <it>"
-  // Testing: called in an inference request's thread once it holds its slot, before the model
-  // runs (a test blocks here to fill the queue deterministically).
-  std::function<void(std::string_view path)> on_call_start;
-};
-
-// What the HTTP side has done since bind(), for logs and tests.
-struct ServeStats {
-  std::int64_t calls = 0;         // inference calls that ran a model
-  std::int64_t refused_busy = 0;  // 503: slots and queue full
-  std::int64_t timed_out = 0;     // 503: no slot within request_timeout_s
-  std::int64_t too_large = 0;     // 413 from the Content-Length
-  double mean_call_seconds = 0.0;
-};
-
-// An answer without HTTP: what the server sends for a request.
-struct ServeReply {
-  int status = 200;
-  std::string body;
-  std::optional<std::size_t> json_size;  // Inference-Header-Content-Length
 };
 
 class ModelServer {

@@ -21,8 +21,8 @@
 #include <vector>
 
 #include "core/error.hpp"
-#include "models/remote/client.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/client.hpp"
+#include "serving/protocol.hpp"
 #include "models/remote/server.hpp"
 
 namespace e3d {

@@ -1,4 +1,4 @@
-#include "models/remote/client.hpp"
+#include "serving/client.hpp"
 
 #include <algorithm>
 #include <chrono>

@@ -1,4 +1,4 @@
-#include "models/remote/admission.hpp"
+#include "serving/admission.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -2,7 +2,7 @@
 // The Open Inference Protocol (KServe "v2" REST, as served by NVIDIA Triton, KServe and others),
 // the message layer only: tensors, inference requests and responses in their JSON form and in
 // the binary tensor extension, model metadata, and error bodies. No HTTP here (client.hpp and
-// server.hpp carry the bytes); everything is a pure function of its input, so that it is tested
+// transport.hpp carry the bytes); everything is a pure function of its input, so that it is tested
 // against recorded protocol examples.
 //
 // JSON form (POST /v2/models/{name}/infer):

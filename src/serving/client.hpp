@@ -20,7 +20,7 @@
 #include <string>
 
 #include "core/error.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 
 namespace e3d {
 

@@ -1,4 +1,4 @@
-#include "models/remote/server_http.hpp"
+#include "serving/transport.hpp"
 
 #include <netdb.h>
 #include <poll.h>
@@ -19,7 +19,8 @@
 #include <httplib.h>
 
 #include "core/error.hpp"
-#include "models/remote/protocol.hpp"
+#include "serving/admission.hpp"
+#include "serving/protocol.hpp"
 
 namespace e3d {
 namespace {
@@ -30,7 +31,7 @@ using Clock = std::chrono::steady_clock;
 // every admitted request holds a thread.
 constexpr int kSpareIoThreads = 4;
 // After a refusal sent before the body: how much of the body is still read and dropped, and for
-// how long, before the connection is closed (see server_http.hpp).
+// how long, before the connection is closed (see transport.hpp).
 constexpr std::size_t kLingerBytes = std::size_t{64} << 20;
 constexpr int kLingerMs = 2000;
 
@@ -163,7 +164,7 @@ class GatedServer final : public httplib::Server {
 }  // namespace
 
 struct ServeTransport::Impl {
-  Impl(const ServeOptions& o, Handler h)
+  Impl(const TransportOptions& o, Handler h)
       : options(o),
         handler(std::move(h)),
         gate(o.threads, o.max_queue),
@@ -281,7 +282,7 @@ struct ServeTransport::Impl {
     }
   }
 
-  const ServeOptions& options;
+  const TransportOptions& options;
   Handler handler;
   AdmissionGate gate;
   GatedServer http;
@@ -335,7 +336,7 @@ bool GatedServer::process_and_close_socket(socket_t sock) {
 
 }  // namespace
 
-ServeTransport::ServeTransport(const ServeOptions& options, Handler handler) {
+ServeTransport::ServeTransport(const TransportOptions& options, Handler handler) {
   if (options.threads < 1) throw InputError("serve: --threads must be ≥ 1");
   if (options.max_queue < 0) throw InputError("serve: --max-queue must be ≥ 0");
   if (!(options.request_timeout_s > 0.0) || !(options.io_timeout_s > 0.0)) {
@@ -348,7 +349,7 @@ ServeTransport::~ServeTransport() = default;
 
 int ServeTransport::bind() {
   httplib::Server& s = impl_->http;
-  const ServeOptions& o = impl_->options;
+  const TransportOptions& o = impl_->options;
   s.set_payload_max_length(o.max_request_bytes);  // a backstop: admit() refuses larger first
   s.set_tcp_nodelay(true);  // see client.cpp: no Nagle delay between headers and body
   const int io_threads = o.threads + o.max_queue + kSpareIoThreads;

@@ -1,4 +1,4 @@
-#include "models/remote/protocol.hpp"
+#include "serving/protocol.hpp"
 
 #include <algorithm>
 #include <bit>

@@ -336,6 +336,7 @@ Command add_refine(CLI::App& app) {
   app.add_flag("--log-json", args->log_json, "One JSON line per view on stdout");
   app.add_flag("--print-config", args->print_config,
                "Print the resolved configuration as YAML and exit");
+  app.footer(config_keys_help());
   args->read.limits.max_faces = kRefineMaxFaces;
   add_read_options(app, args->read,
                    "a 5M-face input took 2.7 GB and 5 min per view at 128 px, mostly in fusion");

@@ -11,6 +11,8 @@
 #include <limits>
 #include <sstream>
 #include <type_traits>
+#include <utility>
+#include <vector>
 
 #include "backends/registry.hpp"
 #include "core/error.hpp"
@@ -142,6 +144,32 @@ Entry choice_entry(std::string key, Access access, std::vector<std::string> choi
   return e;
 }
 
+// A choice among names that stand for a stage's enumerators.
+template <class Access, class Enum>
+Entry enum_entry(std::string key, Access access, std::vector<std::pair<std::string, Enum>> choices,
+                 std::string doc) {
+  std::string type;
+  for (const auto& ch : choices) type += (type.empty() ? "" : "|") + ch.first;
+  Entry e{{key, type, std::move(doc)}, {}, {}};
+  e.get = [access, choices](const Config& c) {
+    const Enum v = access(const_cast<Config&>(c));
+    for (const auto& ch : choices) {
+      if (ch.second == v) return ch.first;
+    }
+    return std::string("?");
+  };
+  e.set = [access, key, choices, type](Config& c, const std::string& v) {
+    for (const auto& ch : choices) {
+      if (ch.first == v) {
+        access(c) = ch.second;
+        return;
+      }
+    }
+    bad_value(key, v, "one of " + type);
+  };
+  return e;
+}
+
 // Optional sampler values: "backend" (unset) or a value.
 template <class Access, class Parse, class Format>
 Entry optional_entry(std::string key, std::string type, Access access, Parse parse, Format format,
@@ -214,72 +242,76 @@ std::vector<Entry> make_entries() {
       "OpenMP threads for the whole run (0: all cores); the result is the same for any count"));
   // ---- remote (issue 8; models/remote/contract.hpp): model names, timeouts, retries, token
   t.push_back(string_entry(
-      "remote.vae_encode", [](Config & c) -> auto& { return c.remote.vae_encode; },
+      "remote.vae_encode", [](Config & c) -> auto& { return c.remote.options.names.vae_encode; },
       "served model: image → latent (contract.hpp)"));
   t.push_back(string_entry(
-      "remote.vae_decode", [](Config & c) -> auto& { return c.remote.vae_decode; },
+      "remote.vae_decode", [](Config & c) -> auto& { return c.remote.options.names.vae_decode; },
       "served model: latent → image"));
   t.push_back(string_entry(
-      "remote.text_encode", [](Config & c) -> auto& { return c.remote.text_encode; },
+      "remote.text_encode", [](Config & c) -> auto& { return c.remote.options.names.text_encode; },
       "served model: prompt → T5 and CLIP embeddings"));
   t.push_back(string_entry(
-      "remote.velocity", [](Config & c) -> auto& { return c.remote.velocity; },
+      "remote.velocity", [](Config & c) -> auto& { return c.remote.options.names.velocity; },
       "served model: rectified-flow velocity (FLUX.1-Depth-dev)"));
   t.push_back(string_entry(
-      "remote.normals", [](Config & c) -> auto& { return c.remote.normals; },
+      "remote.normals", [](Config & c) -> auto& { return c.remote.options.names.normals; },
       "served model: view-space normals (Marigold-E2E); empty: none"));
   t.push_back(float_entry(
-      "remote.connect_timeout", [](Config & c) -> auto& { return c.remote.connect_timeout; }, 1e-3,
-      3600.0, "seconds to wait for a connection"));
+      "remote.connect_timeout",
+      [](Config & c) -> auto& { return c.remote.options.client.connect_timeout_s; }, 1e-3, 3600.0,
+      "seconds to wait for a connection"));
   t.push_back(float_entry(
-      "remote.timeout", [](Config & c) -> auto& { return c.remote.timeout; }, 1e-3, 86400.0,
-      "seconds to wait for one model call's answer"));
+      "remote.timeout", [](Config & c) -> auto& { return c.remote.options.client.call_timeout_s; },
+      1e-3, 86400.0, "seconds to wait for one model call's answer"));
   t.push_back(int_entry(
-      "remote.retries", [](Config & c) -> auto& { return c.remote.retries; }, 0, 100,
+      "remote.retries", [](Config & c) -> auto& { return c.remote.options.client.retries; }, 0, 100,
       "retries of a call that failed in transport or got 502/503/504"));
   t.push_back(string_entry(
       "remote.token_env", [](Config & c) -> auto& { return c.remote.token_env; },
       "environment variable holding a bearer token (empty: none)"));
   t.push_back(bool_entry(
-      "remote.binary", [](Config & c) -> auto& { return c.remote.binary; },
+      "remote.binary", [](Config & c) -> auto& { return c.remote.options.client.binary; },
       "binary tensor extension (false: plain JSON, slower)"));
   t.push_back(float_entry(
-      "remote.guidance", [](Config & c) -> auto& { return c.remote.guidance; }, 0.0, 100.0,
+      "remote.guidance", [](Config & c) -> auto& { return c.remote.options.guidance; }, 0.0, 100.0,
       "FLUX guidance sent to a velocity that takes it (authors: 10)"));
   // ---- views (DESIGN.md section 4; supplementary A.3)
   t.push_back(int_entry(
-      "views.candidates", [](Config & c) -> auto& { return c.views.candidates; }, 0, 100000,
+      "views.candidates", [](Config & c) -> auto& { return c.views.planner.pool_size; }, 1, 100000,
       "candidate pool drawn uniformly on the sphere (authors: 100)"));
   t.push_back(float_entry(
-      "views.stop_score", [](Config & c) -> auto& { return c.views.stop_score; }, 0.0, 1.0,
+      "views.stop_score", [](Config & c) -> auto& { return c.views.planner.stop_score; }, 0.0, 1.0,
       "greedy planning stops when every candidate scores below"));
   t.push_back(int_entry(
-      "views.scoring_resolution", [](Config & c) -> auto& { return c.views.scoring_resolution; },
-      16, 4096, "pixels per side when scoring candidates (cheap re-scoring)"));
+      "views.scoring_resolution",
+      [](Config & c) -> auto& { return c.views.planner.scoring_resolution; }, 16, 4096,
+      "pixels per side when scoring candidates (cheap re-scoring)"));
   t.push_back(float_entry(
-      "views.tau", [](Config & c) -> auto& { return c.views.tau; }, 0.0, 1.0,
+      "views.tau", [](Config & c) -> auto& { return c.views.planner.mask.tau; }, 0.0, 1.0,
       "refinement mask: seen-cosine below τ (authors: 0.5)"));
   t.push_back(float_entry(
-      "views.min_seen_cosine", [](Config & c) -> auto& { return c.views.min_seen_cosine; }, 0.0,
-      1.0, "seen-cosine counts a view only where its cosine is at least this"));
+      "views.min_seen_cosine", [](Config & c) -> auto& { return c.views.planner.min_seen_cosine; },
+      0.0, 1.0, "seen-cosine counts a view only where its cosine is at least this"));
   t.push_back(int_entry(
-      "views.close", [](Config & c) -> auto& { return c.views.close; }, 1, 99,
+      "views.close", [](Config & c) -> auto& { return c.views.planner.mask.close_size; }, 1, 99,
       "side of the mask's morphological close (authors: 5)"));
   t.push_back(int_entry(
-      "views.dilate", [](Config & c) -> auto& { return c.views.dilate; }, 1, 99,
+      "views.dilate", [](Config & c) -> auto& { return c.views.planner.mask.dilate_size; }, 1, 99,
       "side of the mask's dilation (authors: 5)"));
   t.push_back(float_entry(
-      "views.depth_tolerance", [](Config & c) -> auto& { return c.views.depth_tolerance; }, 0.0,
-      1.0, "visibility depth test tolerance, fraction of the box diagonal"));
+      "views.depth_tolerance",
+      [](Config & c) -> auto& { return c.views.planner.relative_depth_tolerance; }, 0.0, 1.0,
+      "visibility depth test tolerance, fraction of the box diagonal"));
   t.push_back(float_entry(
-      "views.significant", [](Config & c) -> auto& { return c.views.significant; }, 0.0, 1.0,
+      "views.significant",
+      [](Config & c) -> auto& { return c.views.planner.thresholds.significant; }, 0.0, 1.0,
       "score ≥ this: significant (full texture + geometry)"));
   t.push_back(float_entry(
-      "views.minor", [](Config & c) -> auto& { return c.views.minor; }, 0.0, 1.0,
+      "views.minor", [](Config & c) -> auto& { return c.views.planner.thresholds.minor; }, 0.0, 1.0,
       "score > this: minor (texture inside the mask + geometry)"));
   t.push_back(float_entry(
-      "views.negligible", [](Config & c) -> auto& { return c.views.negligible; }, 0.0, 1.0,
-      "score > this: negligible (SDEdit inside the mask); else skip"));
+      "views.negligible", [](Config & c) -> auto& { return c.views.planner.thresholds.negligible; },
+      0.0, 1.0, "score > this: negligible (SDEdit inside the mask); else skip"));
   t.push_back(float_entry(
       "views.negligible_strength", [](Config & c) -> auto& { return c.views.negligible_strength; },
       0.0, 1.0, "SDEdit strength of negligible views (authors: 0.4)"));
@@ -320,66 +352,72 @@ std::vector<Entry> make_entries() {
       [](bool v) { return std::string(v ? "true" : "false"); },
       "FLUX's resolution-dependent time shift (builtin: off)"));
   // ---- builtin (the built-in backend's patch prior; models/patch_prior.hpp, builtin_prior.hpp)
-  t.push_back(choice_entry(
-      "builtin.patch_aggregation", [](Config & c) -> auto& { return c.builtin.patch_aggregation; },
-      {"average", "tent", "centre"},
+  t.push_back(enum_entry(
+      "builtin.patch_aggregation", [](Config & c) -> auto& { return c.builtin.aggregation; },
+      std::vector<std::pair<std::string, PatchAggregation>>{{"average", PatchAggregation::average},
+                                                            {"tent", PatchAggregation::tent},
+                                                            {"centre", PatchAggregation::centre}},
       "patch posterior to pixel: trapezoid mean of the covering patches, tent-weighted centres, "
       "or the centred patch's pixel (models/patch_prior.hpp)"));
   t.push_back(int_entry(
-      "builtin.patch_stride", [](Config & c) -> auto& { return c.builtin.patch_stride; }, 1, 7,
+      "builtin.patch_stride", [](Config & c) -> auto& { return c.builtin.stride; }, 1, 7,
       "average and tent aggregation: patch positions on a grid of this "
       "stride (tent: ≤ 4)"));
   // ---- normals (built-in luminance-relief predictor)
   t.push_back(float_entry(
-      "normals.relief_strength", [](Config & c) -> auto& { return c.normals.relief_strength; }, 0.0,
-      1e4, "luminance relief: pixels of height per unit of luma"));
+      "normals.relief_strength", [](Config & c) -> auto& { return c.normals.strength; }, 0.0, 1e4,
+      "luminance relief: pixels of height per unit of luma"));
   t.push_back(float_entry(
-      "normals.relief_sigma_fine", [](Config & c) -> auto& { return c.normals.relief_sigma_fine; },
-      0.0, 1e3, "luminance relief: band-pass lower scale (pixels)"));
+      "normals.relief_sigma_fine", [](Config & c) -> auto& { return c.normals.sigma_fine; }, 0.0,
+      1e3, "luminance relief: band-pass lower scale (pixels)"));
   t.push_back(float_entry(
-      "normals.relief_sigma_coarse",
-      [](Config & c) -> auto& { return c.normals.relief_sigma_coarse; }, 1e-3, 1e4,
-      "luminance relief: band-pass upper scale (pixels)"));
+      "normals.relief_sigma_coarse", [](Config & c) -> auto& { return c.normals.sigma_coarse; },
+      1e-3, 1e4, "luminance relief: band-pass upper scale (pixels)"));
   // ---- geometry (DESIGN.md section 6)
   t.push_back(float_entry(
-      "geometry.l0_lambda", [](Config & c) -> auto& { return c.geometry.l0_lambda; }, 0.0, 1e6,
+      "geometry.l0_lambda", [](Config & c) -> auto& { return c.geometry.l0.lambda; }, 0.0, 1e6,
       "L0 smoothing λ of the base normals (supplementary A.3: 0.25)"));
   t.push_back(float_entry(
-      "geometry.l0_kappa", [](Config & c) -> auto& { return c.geometry.l0_kappa; }, 1.0001, 100.0,
+      "geometry.l0_kappa", [](Config & c) -> auto& { return c.geometry.l0.kappa; }, 1.0001, 100.0,
       "L0 smoothing β growth κ (Xu et al.: 2)"));
   t.push_back(float_entry(
-      "geometry.l0_beta_max", [](Config & c) -> auto& { return c.geometry.l0_beta_max; }, 1e-6,
+      "geometry.l0_beta_max", [](Config & c) -> auto& { return c.geometry.l0.beta_max; }, 1e-6,
       1e12, "L0 smoothing last β (1e5)"));
-  t.push_back(choice_entry(
-      "geometry.blend", [](Config & c) -> auto& { return c.geometry.blend; },
-      {"udn", "rnm", "whiteout"}, "detail-normal blending (paper: UDN)"));
+  t.push_back(enum_entry(
+      "geometry.blend", [](Config & c) -> auto& { return c.geometry.blend.method; },
+      std::vector<std::pair<std::string, NormalBlendMethod>>{
+          {"udn", NormalBlendMethod::kUdn},
+          {"rnm", NormalBlendMethod::kRnm},
+          {"whiteout", NormalBlendMethod::kWhiteout}},
+      "detail-normal blending (paper: UDN)"));
   t.push_back(float_entry(
-      "geometry.bini_k", [](Config & c) -> auto& { return c.geometry.bini_k; }, 1e-6, 1e3,
+      "geometry.bini_k", [](Config & c) -> auto& { return c.geometry.bini.k; }, 1e-6, 1e3,
       "BiNI sigmoid sharpness k (authors: 1; BiNI: 2)"));
   t.push_back(float_entry(
-      "geometry.lambda1", [](Config & c) -> auto& { return c.geometry.lambda1; }, 0.0, 1e6,
+      "geometry.lambda1", [](Config & c) -> auto& { return c.geometry.bini.lambda1; }, 0.0, 1e6,
       "depth-prior weight λ1 on the foreground (eq. 1; authors: 0.008)"));
   t.push_back(float_entry(
-      "geometry.lambda2", [](Config & c) -> auto& { return c.geometry.lambda2; }, 0.0, 1e6,
+      "geometry.lambda2", [](Config & c) -> auto& { return c.geometry.bini.lambda2; }, 0.0, 1e6,
       "extra prior weight λ2 outside the refinement mask (authors: 0.1)"));
   t.push_back(float_entry(
-      "geometry.cg_tolerance", [](Config & c) -> auto& { return c.geometry.cg_tolerance; }, 1e-12,
-      1.0, "BiNI inner CG relative tolerance (1e-3)"));
+      "geometry.cg_tolerance", [](Config & c) -> auto& { return c.geometry.bini.cg_tolerance; },
+      1e-12, 1.0, "BiNI inner CG relative tolerance (1e-3)"));
   t.push_back(float_entry(
-      "geometry.outer_tolerance", [](Config & c) -> auto& { return c.geometry.outer_tolerance; },
-      0.0, 1.0, "BiNI stop on relative energy change below (1e-5)"));
+      "geometry.outer_tolerance",
+      [](Config & c) -> auto& { return c.geometry.bini.outer_tolerance; }, 0.0, 1.0,
+      "BiNI stop on relative energy change below (1e-5)"));
   t.push_back(int_entry(
       "geometry.max_outer_iterations",
-      [](Config & c) -> auto& { return c.geometry.max_outer_iterations; }, 1, 100000,
+      [](Config & c) -> auto& { return c.geometry.bini.max_outer_iterations; }, 1, 100000,
       "BiNI outer iteration cap (BiNI: 150)"));
   t.push_back(float_entry(
-      "geometry.filter_low", [](Config & c) -> auto& { return c.geometry.filter_low; }, 0.0, 1.0,
+      "geometry.filter_low", [](Config & c) -> auto& { return c.geometry.filter.low; }, 0.0, 1.0,
       "reliability filter: least kept bilateral weight (0.4)"));
   t.push_back(float_entry(
-      "geometry.filter_high", [](Config & c) -> auto& { return c.geometry.filter_high; }, 0.0, 1.0,
+      "geometry.filter_high", [](Config & c) -> auto& { return c.geometry.filter.high; }, 0.0, 1.0,
       "reliability filter: largest kept bilateral weight (0.6)"));
   t.push_back(int_entry(
-      "geometry.filter_erosion", [](Config & c) -> auto& { return c.geometry.filter_erosion; }, 1,
+      "geometry.filter_erosion", [](Config & c) -> auto& { return c.geometry.filter.erosion; }, 1,
       99, "reliability filter: erosion side, odd (3)"));
   // ---- fusion (DESIGN.md section 6)
   t.push_back(choice_entry(
@@ -388,48 +426,55 @@ std::vector<Entry> make_entries() {
       "displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the "
       "paper's whole-mesh screened Poisson (the keys below it)"));
   t.push_back(float_entry(
-      "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.min_cosine; }, 0.0, 1.0,
-      "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));
+      "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.displacement.min_cosine; },
+      0.0, 1.0, "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));
   t.push_back(int_entry(
-      "fusion.margin_pixels", [](Config & c) -> auto& { return c.fusion.margin_pixels; }, 0, 256,
+      "fusion.margin_pixels",
+      [](Config & c) -> auto& { return c.fusion.displacement.margin_pixels; }, 0, 256,
       "displacement: the change region keeps this far from silhouettes and depth steps (3)"));
   t.push_back(int_entry(
-      "fusion.feather_pixels", [](Config & c) -> auto& { return c.fusion.feather_pixels; }, 0, 256,
+      "fusion.feather_pixels",
+      [](Config & c) -> auto& { return c.fusion.displacement.feather_pixels; }, 0, 256,
       "displacement: width of the feather across the change region's border (4)"));
   t.push_back(float_entry(
-      "fusion.epsilon", [](Config & c) -> auto& { return c.fusion.epsilon; }, 0.0, 1e3,
+      "fusion.epsilon", [](Config & c) -> auto& { return c.fusion.displacement.epsilon; }, 0.0, 1e3,
       "displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)"));
   t.push_back(float_entry(
-      "fusion.max_edge_pixels", [](Config & c) -> auto& { return c.fusion.max_edge_pixels; }, 0.25,
-      1e4, "displacement: subdivide until projected edges are at most this long (2)"));
+      "fusion.max_edge_pixels",
+      [](Config & c) -> auto& { return c.fusion.displacement.max_edge_pixels; }, 0.25, 1e4,
+      "displacement: subdivide until projected edges are at most this long (2)"));
   t.push_back(int_entry(
-      "fusion.max_faces", [](Config & c) -> auto& { return c.fusion.max_faces; }, 4, 500'000'000,
+      "fusion.max_faces", [](Config & c) -> auto& { return c.fusion.displacement.max_faces; }, 4,
+      500'000'000,
       "displacement: cap of the refined mesh's faces (2M; the log says when it bites)"));
   t.push_back(float_entry(
-      "fusion.phong_shape", [](Config & c) -> auto& { return c.fusion.phong_shape; }, 0.0, 1.0,
+      "fusion.phong_shape", [](Config & c) -> auto& { return c.fusion.displacement.phong_shape; },
+      0.0, 1.0,
       "displacement: new midpoints on the Phong surface of the normals (0: on the facets)"));
   t.push_back(float_entry(
-      "fusion.frontal_cosine", [](Config & c) -> auto& { return c.fusion.frontal_cosine; }, 0.0,
-      1.0, "faces seen with |n·d| at least this are replaced (0.1)"));
+      "fusion.frontal_cosine", [](Config & c) -> auto& { return c.fusion.poisson.frontal_cosine; },
+      0.0, 1.0, "faces seen with |n·d| at least this are replaced (0.1)"));
   t.push_back(float_entry(
       "fusion.min_island_fraction",
-      [](Config & c) -> auto& { return c.fusion.min_island_fraction; }, 0.0, 1.0,
+      [](Config & c) -> auto& { return c.fusion.poisson.min_island_fraction; }, 0.0, 1.0,
       "patch islands below this fraction of the diagonal dropped (0.05)"));
   t.push_back(float_entry(
-      "fusion.merge_distance", [](Config & c) -> auto& { return c.fusion.merge_distance; }, 0.0,
-      1.0, "merge vertices closer than this fraction of the diagonal (1e-6)"));
+      "fusion.merge_distance",
+      [](Config & c) -> auto& { return c.fusion.poisson.merge_distance_fraction; }, 0.0, 1.0,
+      "merge vertices closer than this fraction of the diagonal (1e-6)"));
   t.push_back(float_entry(
       "fusion.min_component_fraction",
-      [](Config & c) -> auto& { return c.fusion.min_component_fraction; }, 0.0, 1.0,
+      [](Config & c) -> auto& { return c.fusion.poisson.min_component_fraction; }, 0.0, 1.0,
       "drop components with fewer than this fraction of faces (0.01)"));
   t.push_back(int_entry(
-      "fusion.points", [](Config & c) -> auto& { return c.fusion.points; }, 10, 100'000'000,
-      "oriented points sampled for Poisson (1M)"));
+      "fusion.points", [](Config & c) -> auto& { return c.fusion.poisson.sample_points; }, 10,
+      100'000'000, "oriented points sampled for Poisson (1M)"));
   t.push_back(int_entry(
-      "fusion.octree_depth", [](Config & c) -> auto& { return c.fusion.octree_depth; }, 1, 14,
-      "screened Poisson octree depth (9)"));
+      "fusion.octree_depth", [](Config & c) -> auto& { return c.fusion.poisson.octree_depth; }, 1,
+      14, "screened Poisson octree depth (9)"));
   t.push_back(float_entry(
-      "fusion.density_trim", [](Config & c) -> auto& { return c.fusion.density_trim; }, 0.0, 1.0,
+      "fusion.density_trim",
+      [](Config & c) -> auto& { return c.fusion.poisson.density_trim_quantile; }, 0.0, 1.0,
       "trim vertices below this density quantile (0: off, as the authors)"));
   // ---- texture (DESIGN.md section 7)
   t.push_back(float_entry(
@@ -451,17 +496,26 @@ std::vector<Entry> make_entries() {
       "displacement fusion: export the input's UV layout and materials, textures re-baked at "
       "their sizes (false: a new atlas)"));
   t.push_back(int_entry(
-      "export.faces", [](Config & c) -> auto& { return c.output.faces; }, 4, 100'000'000,
-      "decimate the result to at most this many faces (100k)"));
+      "export.faces", [](Config & c) -> auto& { return c.output.options.export_faces; }, 4,
+      100'000'000, "decimate the result to at most this many faces (100k)"));
+  {
+    // One size for the atlas and the bake (texture/export.hpp takes both).
+    Entry e = int_entry(
+        "export.resolution", [](Config & c) -> auto& { return c.output.options.atlas.resolution; },
+        16, 16384, "baked texture size (4096)");
+    e.set = [set = e.set](Config& c, const std::string& v) {
+      set(c, v);
+      c.output.options.bake.resolution = c.output.options.atlas.resolution;
+    };
+    t.push_back(std::move(e));
+  }
   t.push_back(int_entry(
-      "export.resolution", [](Config & c) -> auto& { return c.output.resolution; }, 16, 16384,
-      "baked texture size (4096)"));
-  t.push_back(int_entry(
-      "export.gutter", [](Config & c) -> auto& { return c.output.gutter; }, 0, 64,
+      "export.gutter", [](Config & c) -> auto& { return c.output.options.atlas.gutter; }, 0, 64,
       "atlas gutter in texels (4)"));
   t.push_back(int_entry(
-      "export.padding_passes", [](Config & c) -> auto& { return c.output.padding_passes; }, 0,
-      10000, "8-neighbour dilation passes into the gutter (100)"));
+      "export.padding_passes",
+      [](Config & c) -> auto& { return c.output.options.bake.padding_passes; }, 0, 10000,
+      "8-neighbour dilation passes into the gutter (100)"));
   return t;
 }
 
@@ -567,6 +621,13 @@ RefineConfig parse_config_yaml(const std::string& text, RefineConfig base) {
   return base;
 }
 
+RefineConfig parse_config_yaml(const std::string& text) {
+  // A named default, not a temporary default argument: GCC 12 at -O3 warns (maybe-uninitialized,
+  // a false positive) on the destruction of a temporary RefineConfig's nested strings.
+  RefineConfig defaults;
+  return parse_config_yaml(text, std::move(defaults));
+}
+
 void load_config(RefineConfig& config, const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw IoError("cannot read the config file '" + path.string() + "'");
@@ -617,15 +678,26 @@ std::string config_to_yaml(const RefineConfig& config) {
   return out.str();
 }
 
-std::string default_config_yaml() { return config_to_yaml(RefineConfig{}); }
+std::string default_config_yaml() {
+  const RefineConfig defaults;  // named: see parse_config_yaml(text)
+  return config_to_yaml(defaults);
+}
+
+std::string config_keys_help() {
+  const RefineConfig defaults;
+  std::string out =
+      "Config keys (--set KEY=VALUE, or a --config YAML file; the default, the type, what it "
+      "is):\n";
+  for (const auto& e : entries()) {
+    out += "  " + e.info.key + " = " + e.get(defaults) + "  (" + e.info.type + ") " + e.info.doc +
+           "\n";
+  }
+  return out;
+}
 
 RemoteOptions remote_options(const RefineConfig& c) {
-  RemoteOptions o;
+  RemoteOptions o = c.remote.options;
   o.client.endpoint = c.run.endpoint;
-  o.client.connect_timeout_s = c.remote.connect_timeout;
-  o.client.call_timeout_s = c.remote.timeout;
-  o.client.retries = c.remote.retries;
-  o.client.binary = c.remote.binary;
   if (!c.remote.token_env.empty()) {
     const char* token = std::getenv(c.remote.token_env.c_str());
     if (token == nullptr || *token == '\0') {
@@ -634,9 +706,6 @@ RemoteOptions remote_options(const RefineConfig& c) {
     }
     o.client.bearer_token = token;
   }
-  o.names = {c.remote.vae_encode, c.remote.vae_decode, c.remote.text_encode, c.remote.velocity,
-             c.remote.normals};
-  o.guidance = c.remote.guidance;
   return o;
 }
 
@@ -652,13 +721,15 @@ void validate_config(const RefineConfig& c) {
   if (c.run.texture_only && c.run.geometry_only) {
     throw InputError("config: run.texture_only and run.geometry_only exclude each other");
   }
-  if (!(c.views.negligible <= c.views.minor && c.views.minor <= c.views.significant)) {
+  if (!(c.views.planner.thresholds.negligible <= c.views.planner.thresholds.minor &&
+        c.views.planner.thresholds.minor <= c.views.planner.thresholds.significant)) {
     throw InputError("config: views.negligible ≤ views.minor ≤ views.significant must hold");
   }
-  if (c.geometry.filter_low > c.geometry.filter_high) {
+  if (c.geometry.filter.low > c.geometry.filter.high) {
     throw InputError("config: geometry.filter_low must not exceed geometry.filter_high");
   }
-  if (c.geometry.filter_erosion % 2 == 0 || c.views.close % 2 == 0 || c.views.dilate % 2 == 0) {
+  if (c.geometry.filter.erosion % 2 == 0 || c.views.planner.mask.close_size % 2 == 0 ||
+      c.views.planner.mask.dilate_size % 2 == 0) {
     throw InputError(
         "config: geometry.filter_erosion, views.close and views.dilate must be odd sizes");
   }

@@ -5,6 +5,12 @@
 // repeated exactly. configs/default.yaml is the commented list of every key (default_config_yaml()
 // writes it; a test checks the file in the repository is that output).
 //
+// One definition of each parameter: the run configuration holds the stages' own option structs
+// (DisplacementOptions, BiniOptions, PlannerOptions, ...), whose defaults are the parameters'
+// defaults; the key table in config.cpp maps each YAML key onto one field of them, with its range
+// and its one-line description. What the loop sets per view (seeds, pixel sizes, threads) is set
+// where the stage is called, not here.
+//
 // Keys are "section.name" (YAML: a map per section). Optional sampler keys default to "backend":
 // the backend's own sampler defaults (backends/registry.hpp), since the built-in prior needs other
 // values than the paper's FLUX settings (DESIGN.md section 8).
@@ -15,7 +21,19 @@
 #include <string>
 #include <vector>
 
+#include "geometry/bini.hpp"
+#include "geometry/displacement.hpp"
+#include "geometry/fusion.hpp"
+#include "geometry/l0_smoothing.hpp"
+#include "geometry/normal_blend.hpp"
+#include "geometry/reliability_filter.hpp"
+#include "models/builtin_prior.hpp"
+#include "models/luminance_relief.hpp"
+#include "models/patch_prior.hpp"
 #include "models/remote/remote_backend.hpp"
+#include "texture/export.hpp"
+#include "texture/projection_texture.hpp"
+#include "views/planner.hpp"
 
 namespace e3d {
 
@@ -37,34 +55,17 @@ struct RefineConfig {
     int max_views = 0;        // 0: until the planner stops
     int threads = 0;          // OpenMP threads for the whole run (0: all cores); same bytes
   } run;
-  struct Remote {  // the remote backend (models/remote/remote_backend.hpp, issue 8)
-    std::string vae_encode = "flux_vae_encode";
-    std::string vae_decode = "flux_vae_decode";
-    std::string text_encode = "flux_text_encode";
-    std::string velocity = "flux_velocity";
-    std::string normals = "normals";
-    double connect_timeout = 10.0;  // seconds
-    double timeout = 600.0;         // seconds per model call
-    int retries = 2;
+  struct Remote {
+    // Model names, timeouts, retries, transport and guidance; the endpoint comes from
+    // run.endpoint and the bearer token from the variable token_env names (remote_options()).
+    RemoteOptions options;
     // Name of the environment variable that holds a bearer token (the token itself never goes
     // into the config, which is written into the run directory).
     std::string token_env;
-    bool binary = true;      // binary tensor extension (false: JSON)
-    double guidance = 10.0;  // FLUX guidance (authors: 10)
   } remote;
   struct Views {
-    int candidates = 100;
-    double stop_score = 0.02;
-    int scoring_resolution = 256;
-    double tau = 0.5;
-    double min_seen_cosine = 0.3;
-    int close = 5;
-    int dilate = 5;
-    double depth_tolerance = 1e-3;  // fraction of the bounding-box diagonal
-    double significant = 0.5;
-    double minor = 0.1;
-    double negligible = 0.02;
-    double negligible_strength = 0.4;
+    PlannerOptions planner;            // its seed is run.seed (set where the planner is built)
+    double negligible_strength = 0.4;  // SDEdit strength of negligible views (DESIGN.md 4)
   } views;
   struct Sampler {  // empty: the backend's default
     std::optional<int> steps;
@@ -74,64 +75,32 @@ struct RefineConfig {
     std::optional<int> blend_until_step;
     std::optional<bool> time_shift;
   } sampler;
-  struct Builtin {  // the built-in backend's patch prior (models/patch_prior.hpp,
-                    // builtin_prior.hpp)
-    std::string patch_aggregation = "tent";  // average | tent | centre
-    int patch_stride = 3;                    // average and tent aggregation
-  } builtin;
-  struct Normals {
-    double relief_strength = 4.0;
-    double relief_sigma_fine = 0.8;
-    double relief_sigma_coarse = 6.0;
-  } normals;
+  // The built-in backend's patch prior (models/patch_prior.hpp; its defaults, builtin_prior.hpp).
+  PatchPriorOptions builtin = builtin_patch_defaults();
+  LuminanceReliefOptions normals;  // the built-in normal predictor (models/luminance_relief.hpp)
   struct Geometry {
-    double l0_lambda = 0.25;
-    double l0_kappa = 2.0;
-    double l0_beta_max = 1e5;
-    std::string blend = "udn";  // udn | rnm | whiteout
-    double bini_k = 1.0;
-    double lambda1 = 0.008;
-    double lambda2 = 0.1;
-    double cg_tolerance = 1e-3;
-    double outer_tolerance = 1e-5;
-    int max_outer_iterations = 150;
-    double filter_low = 0.4;
-    double filter_high = 0.6;
-    int filter_erosion = 3;
+    L0Options l0;              // base normals (geometry/l0_smoothing.hpp)
+    NormalBlendOptions blend;  // detail-normal blend (geometry/normal_blend.hpp)
+    // Regularized BiNI (geometry/bini.hpp); the loop sets pixel_size per view, and λ1 = λ2 = 0
+    // without run.depth_prior.
+    BiniOptions bini;
+    ReliabilityOptions filter;  // reliability filter of the BiNI depth (reliability_filter.hpp)
   } geometry;
   struct Fusion {
     // displacement (default): residual displacement of the views' changes only
     // (geometry/displacement.hpp); poisson: the paper's whole-mesh screened Poisson.
     std::string method = "displacement";
-    double min_cosine = 0.35;            // displacement: change region's least camera cosine
-    int margin_pixels = 3;               // displacement: distance from silhouettes and steps
-    int feather_pixels = 4;              // displacement: feather of the region's border
-    double epsilon = 0.05;               // displacement: residual (pixels) that asks for resolution
-    double max_edge_pixels = 2.0;        // displacement: subdivision until edges are this long
-    std::int64_t max_faces = 2'000'000;  // displacement: cap of the mesh's faces
-    double phong_shape = 0.0;            // displacement: Phong midpoints (0: on the facets)
-    double frontal_cosine = 0.1;
-    double min_island_fraction = 0.05;
-    double merge_distance = 1e-6;
-    double min_component_fraction = 0.01;
-    std::int64_t points = 1'000'000;
-    int octree_depth = 9;
-    double density_trim = 0.0;
+    DisplacementOptions displacement;
+    FusionOptions poisson;  // the loop sets its seed per view and one thread (refine.cpp)
   } fusion;
-  struct Texture {
-    double cos_low = 0.3;
-    double cos_high = 1.0;
-    double unrefined_weight = 1e-8;
-    double depth_tolerance_pixels = 2.0;
-  } texture;
+  ProjectionOptions texture;  // the projection texture (texture/projection_texture.hpp)
   struct Export {
     // With the displacement fusion, export the input's own UV layout and materials (decimated,
     // textures re-baked at their sizes) instead of a new atlas.
     bool keep_uvs = true;
-    std::int64_t faces = 100'000;
-    int resolution = 4096;
-    int gutter = 4;
-    int padding_passes = 100;
+    // Decimation, atlas and bake (texture/export.hpp); the key export.resolution sets the atlas's
+    // and the bake's size together.
+    ExportOptions options;
   } output;  // YAML section "export"
 };
 
@@ -159,11 +128,16 @@ void apply_override(RefineConfig& config, const std::string& assignment);
 // the file cannot be read, InputError for YAML syntax errors (with the line), unknown keys,
 // non-scalar values or bad values.
 void load_config(RefineConfig& config, const std::filesystem::path& path);
-[[nodiscard]] RefineConfig parse_config_yaml(const std::string& text, RefineConfig base = {});
+[[nodiscard]] RefineConfig parse_config_yaml(const std::string& text, RefineConfig base);
+// Over the defaults.
+[[nodiscard]] RefineConfig parse_config_yaml(const std::string& text);
 
 // The YAML text of `config`, one commented key per line, sections in config_keys() order.
 [[nodiscard]] std::string config_to_yaml(const RefineConfig& config);
 [[nodiscard]] std::string default_config_yaml();
+
+// Every key with its default, type and one-line description, one per line, for `--help`.
+[[nodiscard]] std::string config_keys_help();
 
 // The remote backend's options (models/remote/remote_backend.hpp) from run.endpoint and the
 // remote.* keys — the one place they are built (refine puts them into BackendConfig::remote).

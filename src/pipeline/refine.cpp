@@ -117,29 +117,10 @@ std::string view_folder_name(int order, const ViewAngles& a) {
   return buf;
 }
 
+// The planner's options are the config's, with the run's seed.
 PlannerOptions planner_options(const RefineConfig& c) {
-  PlannerOptions o;
+  PlannerOptions o = c.views.planner;
   o.seed = c.run.seed;
-  o.pool_size = std::max(1, c.views.candidates);
-  o.scoring_resolution = c.views.scoring_resolution;
-  o.relative_depth_tolerance = c.views.depth_tolerance;
-  o.min_seen_cosine = c.views.min_seen_cosine;
-  o.mask.tau = c.views.tau;
-  o.mask.close_size = c.views.close;
-  o.mask.dilate_size = c.views.dilate;
-  o.thresholds.significant = c.views.significant;
-  o.thresholds.minor = c.views.minor;
-  o.thresholds.negligible = c.views.negligible;
-  return o;
-}
-
-// The built-in prior's patch options: registry.hpp's defaults with the config's builtin.* keys.
-PatchPriorOptions patch_options(const RefineConfig& c) {
-  PatchPriorOptions o = builtin_patch_defaults();
-  o.aggregation = c.builtin.patch_aggregation == "centre" ? PatchAggregation::centre
-                  : c.builtin.patch_aggregation == "tent" ? PatchAggregation::tent
-                                                          : PatchAggregation::average;
-  o.stride = c.builtin.patch_stride;
   return o;
 }
 
@@ -185,15 +166,6 @@ constexpr const char* kDisplacementState = "displacement.state";
 
 // ---- The loop's state.
 
-ProjectionOptions projection_options(const RefineConfig& c) {
-  ProjectionOptions popt;
-  popt.cos_low = c.texture.cos_low;
-  popt.cos_high = c.texture.cos_high;
-  popt.unrefined_weight = c.texture.unrefined_weight;
-  popt.depth_tolerance_pixels = c.texture.depth_tolerance_pixels;
-  return popt;
-}
-
 // Everything the backends are built from (backends/backend.hpp), from the run config: the one
 // place a run's backend is configured. The reference model (run.reference), when given, is read
 // and placed in the normalized input's frame with the input's own normalization `to_unit`, so
@@ -201,9 +173,8 @@ ProjectionOptions projection_options(const RefineConfig& c) {
 BackendConfig backend_config(const RefineConfig& c, const Similarity& to_unit) {
   BackendConfig bc;
   bc.self_exemplars = true;  // the view's own render: the built-in prior's exemplars
-  bc.patch = patch_options(c);
-  bc.relief = {c.normals.relief_strength, c.normals.relief_sigma_fine,
-               c.normals.relief_sigma_coarse};
+  bc.patch = c.builtin;
+  bc.relief = c.normals;
   bc.remote = remote_options(c);
   if (!c.run.reference.empty()) {
     Mesh reference = read_mesh(c.run.reference);
@@ -212,19 +183,6 @@ BackendConfig backend_config(const RefineConfig& c, const Similarity& to_unit) {
     bc.reference_mesh = std::make_shared<const Mesh>(std::move(reference));
   }
   return bc;
-}
-
-// The residual-displacement fusion's options (geometry/displacement.hpp) from the fusion.* keys.
-DisplacementOptions displacement_options(const RefineConfig& c) {
-  DisplacementOptions o;
-  o.min_cosine = c.fusion.min_cosine;
-  o.margin_pixels = c.fusion.margin_pixels;
-  o.feather_pixels = c.fusion.feather_pixels;
-  o.epsilon = c.fusion.epsilon;
-  o.max_edge_pixels = c.fusion.max_edge_pixels;
-  o.max_faces = c.fusion.max_faces;
-  o.phong_shape = c.fusion.phong_shape;
-  return o;
 }
 
 bool displacement_fusion(const RefineConfig& c) { return c.fusion.method == "displacement"; }
@@ -236,7 +194,7 @@ struct Loop {
         callbacks(cb),
         resolution(c.run.resolution),
         geometry(!c.run.texture_only),
-        projection(projection_options(c)),
+        projection(c.texture),
         refined_projection(projection) {}
 
   const RefineConfig& config;
@@ -436,15 +394,8 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const GBuffer& g = w.g;
   auto t0 = Clock::now();
   w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
-  L0Options l0;
-  l0.lambda = config.geometry.l0_lambda;
-  l0.kappa = config.geometry.l0_kappa;
-  l0.beta_max = config.geometry.l0_beta_max;
-  w.base_n = l0_smooth_normals(g.normal, g.foreground, l0);
-  NormalBlendOptions nb;
-  nb.method = config.geometry.blend == "rnm"        ? NormalBlendMethod::kRnm
-              : config.geometry.blend == "whiteout" ? NormalBlendMethod::kWhiteout
-                                                    : NormalBlendMethod::kUdn;
+  w.base_n = l0_smooth_normals(g.normal, g.foreground, config.geometry.l0);
+  const NormalBlendOptions& nb = config.geometry.blend;
   w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
   if (displacement_fusion(config)) {
     w.null_blend = blend_normals(w.base_n, g.normal, &g.foreground, nb);
@@ -458,18 +409,12 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   BiniInput bi;
   bi.normals = w.blend;
   bi.mask = g.foreground;
-  BiniOptions bo;
-  bo.k = config.geometry.bini_k;
-  bo.cg_tolerance = config.geometry.cg_tolerance;
-  bo.outer_tolerance = config.geometry.outer_tolerance;
-  bo.max_outer_iterations = config.geometry.max_outer_iterations;
+  BiniOptions bo = config.geometry.bini;
   bo.pixel_size = pixel_size(w.camera);
   bo.throw_on_max_iterations = false;
   if (config.run.depth_prior) {
     bi.prior_depth = g.depth;
     bi.kept_mask = kept_mask(w.assessment.mask, g.foreground);
-    bo.lambda1 = config.geometry.lambda1;
-    bo.lambda2 = config.geometry.lambda2;
   } else {
     bo.lambda1 = 0.0;
     bo.lambda2 = 0.0;
@@ -478,11 +423,7 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   rec.bini_outer_iterations = br.outer_iterations;
   rec.bini_converged = br.converged;
   w.depth_out = br.depth;
-  ReliabilityOptions rf;
-  rf.low = config.geometry.filter_low;
-  rf.high = config.geometry.filter_high;
-  rf.erosion = config.geometry.filter_erosion;
-  w.filter = reliability_mask(br.w_u, br.w_v, g.foreground, rf);
+  w.filter = reliability_mask(br.w_u, br.w_v, g.foreground, config.geometry.filter);
   w.patch = patch_mesh(w.depth_out, w.blend, w.filter, w.camera);
   rec.patch_vertices = static_cast<std::int64_t>(w.patch.positions.size());
   rec.seconds["bini"] = seconds_since(t0);
@@ -509,7 +450,7 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   dv.refine_mask = w.assessment.mask;
   dv.far_render = loop.renderer->render(opposite_camera(w.camera));
   DisplacementResult r =
-      displace_view(loop.current, dv, loop.displacement, displacement_options(loop.config));
+      displace_view(loop.current, dv, loop.displacement, loop.config.fusion.displacement);
   w.region = std::move(r.region);
   w.delta_depth = std::move(r.delta_depth);
   rec.vertices_moved = r.stats.vertices_moved;
@@ -518,7 +459,7 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
     spdlog::warn(
         "refine: view {} reached the mesh's face cap (fusion.max_faces = {}); later views "
         "subdivide no further — raise it with --set fusion.max_faces=N for finer detail",
-        order + 1, loop.config.fusion.max_faces);
+        order + 1, loop.config.fusion.displacement.max_faces);
     loop.warned_face_cap = true;
   }
   if (r.stats.vertices_moved > 0 || r.stats.faces_out != r.stats.faces_in) {
@@ -534,14 +475,7 @@ void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   const auto t0 = Clock::now();
   loop.patches.push_back(w.patch);
   loop.patch_cameras.push_back(w.camera);
-  FusionOptions fo;
-  fo.frontal_cosine = config.fusion.frontal_cosine;
-  fo.min_island_fraction = config.fusion.min_island_fraction;
-  fo.merge_distance_fraction = config.fusion.merge_distance;
-  fo.min_component_fraction = config.fusion.min_component_fraction;
-  fo.sample_points = config.fusion.points;
-  fo.octree_depth = config.fusion.octree_depth;
-  fo.density_trim_quantile = config.fusion.density_trim;
+  FusionOptions fo = config.fusion.poisson;
   fo.seed = view_seed(config.run.seed, order) ^ 0x5bd1e995ULL;
   // One thread: Open3D's PoissonRecon with several threads sums in a scheduling-dependent order, so
   // two runs of the same input differ in the last bits (found by the resume test) and a resumed
@@ -699,12 +633,7 @@ Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit
                   ExportStats* stats) {
   const RefineConfig& config = loop.config;
   const Similarity to_original = to_unit.inverse();
-  ExportOptions eo;
-  eo.export_faces = config.output.faces;
-  eo.atlas.resolution = config.output.resolution;
-  eo.atlas.gutter = config.output.gutter;
-  eo.bake.resolution = config.output.resolution;
-  eo.bake.padding_passes = config.output.padding_passes;
+  ExportOptions eo = config.output.options;
   if (!loop.checkpoint.geometry_changed && loop.base.has_uvs()) {
     // Texture-only (or no view changed the geometry): keep the input's UVs, topology and
     // materials, re-baking their textures from the projection.
@@ -720,10 +649,10 @@ Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit
     // it keeping its seams, re-bake its own textures at their sizes, no new atlas.
     const auto t0 = Clock::now();
     Mesh m = loop.current;
-    if (static_cast<std::int64_t>(m.faces.size()) > config.output.faces) {
+    if (static_cast<std::int64_t>(m.faces.size()) > config.output.options.export_faces) {
       SimplifyOptions so;
-      so.face_fraction =
-          static_cast<double>(config.output.faces) / static_cast<double>(m.faces.size());
+      so.face_fraction = static_cast<double>(config.output.options.export_faces) /
+                         static_cast<double>(m.faces.size());
       m = simplify_mesh(m, so);
     }
     if (!m.has_normals()) compute_vertex_normals(m);  // as make_export_mesh does

@@ -297,7 +297,7 @@ std::optional<PlannedView> ViewPlanner::next_view() {
     if (std::isnan(scores[i])) continue;
     if (!best || scores[i] > scores[*best]) best = i;  // strict: ties keep the lowest index
   }
-  if (!best) return std::nullopt;
+  if (!best || !(scores[*best] > options_.stop_score)) return std::nullopt;
   const RefineType type = refine_type(scores[*best], options_.thresholds);
   if (type == RefineType::kSkip) return std::nullopt;
   proposed_[*best] = true;

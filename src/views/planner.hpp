@@ -150,6 +150,9 @@ struct PlannerOptions {
   double min_seen_cosine = 0.3;  // SeenCosineOptions::min_cosine
   MaskOptions mask;
   RefineThresholds thresholds;
+  // The greedy phase stops once no remaining candidate scores above this (DESIGN.md section 4:
+  // 0.02, the negligible threshold, so that every view it proposes is refined).
+  double stop_score = 0.02;
 };
 
 // A view proposed by next_view().
@@ -200,7 +203,8 @@ class ViewPlanner {
   // loop skips those its assessment types kSkip), then the best-scoring candidate not proposed yet,
   // scored at the scoring resolution against the views refined so far. A proposed candidate leaves
   // the pool whether or not the loop refines it. Returns nullopt once the main views are done and
-  // no remaining candidate scores above thresholds.negligible (or none remains).
+  // no remaining candidate scores above options.stop_score nor is typed other than kSkip (or none
+  // remains).
   std::optional<PlannedView> next_view();
 
   // The camera at `view` fitted to the current mesh at width × height (fit_camera with options.fill

@@ -5,6 +5,7 @@
 #include <unistd.h>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -57,6 +58,37 @@ TEST_F(Cli, VersionAndHelpSucceed) {
     EXPECT_EQ(h.code, 0) << sub;
     EXPECT_NE(h.out.find("--"), std::string::npos) << sub;
   }
+}
+
+// Every key that --print-config writes ("  name: value  # type: doc" under its "section:") is
+// in refine --help with the same default, type and description.
+TEST_F(Cli, RefineHelpDescribesEveryConfigKey) {
+  const CliRun help = run("refine --help");
+  ASSERT_EQ(help.code, 0);
+  const CliRun yaml = run("refine --print-config");
+  ASSERT_EQ(yaml.code, 0);
+  std::istringstream lines(yaml.out);
+  std::string line, section;
+  int keys = 0;
+  while (std::getline(lines, line)) {
+    if (!line.empty() && line.back() == ':' && line[0] != ' ')
+      section = line.substr(0, line.size() - 1);
+    if (line.rfind("  ", 0) != 0) continue;
+    const auto colon = line.find(": ");
+    const auto hash = line.find("  # ");
+    ASSERT_NE(colon, std::string::npos) << line;
+    ASSERT_NE(hash, std::string::npos) << line;
+    const std::string name = line.substr(2, colon - 2);
+    std::string value = line.substr(colon + 2, hash - colon - 2);
+    if (value.size() >= 2 && value.front() == '"') value = value.substr(1, value.size() - 2);
+    const std::string rest = line.substr(hash + 4);  // "type: doc"
+    const auto sep = rest.find(": ");
+    const std::string expected = "  " + section + "." + name + " = " + value + "  (" +
+                                 rest.substr(0, sep) + ") " + rest.substr(sep + 2);
+    EXPECT_NE(help.out.find(expected), std::string::npos) << expected;
+    ++keys;
+  }
+  EXPECT_GT(keys, 80);
 }
 
 TEST_F(Cli, UsageErrorsExitWithOne) {

@@ -221,11 +221,11 @@ BatchOptions tiny_options() {
   c.run.backend = "identity";
   c.run.resolution = 64;
   c.run.max_views = 1;
-  c.views.candidates = 20;
-  c.views.scoring_resolution = 64;
+  c.views.planner.pool_size = 20;
+  c.views.planner.scoring_resolution = 64;
   c.sampler.steps = 4;
-  c.output.faces = 1500;
-  c.output.resolution = 256;
+  c.output.options.export_faces = 1500;
+  c.output.options.atlas.resolution = c.output.options.bake.resolution = 256;
   return o;
 }
 

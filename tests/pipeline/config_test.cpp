@@ -71,6 +71,36 @@ TEST(Config, RepositoryDefaultFileIsCurrent) {
   }
 }
 
+// The file read back equals the built-in defaults key for key, and the defaults are the stages'
+// own (the config holds their option structs): a few keys checked against a default-constructed
+// stage struct, so that a default changed in one place shows in the other.
+TEST(Config, RepositoryDefaultFileEqualsTheStagesDefaultsKeyForKey) {
+  const RefineConfig file =
+      parse_config_yaml(read_text(std::filesystem::path(E3D_CONFIGS_DIR) / "default.yaml"));
+  const RefineConfig defaults;
+  for (const ConfigKey& k : config_keys()) {
+    EXPECT_EQ(config_value(file, k.key), config_value(defaults, k.key)) << k.key;
+    EXPECT_EQ(k.doc.find('\n'), std::string::npos) << k.key << ": one line";
+  }
+  EXPECT_EQ(config_value(defaults, "fusion.min_cosine"), "0.35");
+  EXPECT_EQ(defaults.fusion.displacement.min_cosine, DisplacementOptions{}.min_cosine);
+  EXPECT_EQ(config_value(defaults, "geometry.lambda1"), "0.008");
+  EXPECT_EQ(defaults.geometry.bini.lambda1, BiniOptions{}.lambda1);
+  EXPECT_EQ(config_value(defaults, "views.candidates"), std::to_string(PlannerOptions{}.pool_size));
+  EXPECT_EQ(config_value(defaults, "export.resolution"), "4096");
+  // export.resolution is the atlas's and the bake's size together.
+  RefineConfig c;
+  set_config_value(c, "export.resolution", "512");
+  EXPECT_EQ(c.output.options.atlas.resolution, 512);
+  EXPECT_EQ(c.output.options.bake.resolution, 512);
+  // The help text lists every key with its description.
+  const std::string help = config_keys_help();
+  for (const ConfigKey& k : config_keys()) {
+    EXPECT_NE(help.find("  " + k.key + " = "), std::string::npos) << k.key;
+    EXPECT_NE(help.find(k.doc), std::string::npos) << k.key;
+  }
+}
+
 TEST(Config, YamlRoundTripKeepsEveryValue) {
   RefineConfig c;
   apply_override(c, "views.tau=0.35");
@@ -83,12 +113,12 @@ TEST(Config, YamlRoundTripKeepsEveryValue) {
   for (const auto& k : config_keys()) {
     EXPECT_EQ(config_value(back, k.key), config_value(c, k.key)) << k.key;
   }
-  EXPECT_DOUBLE_EQ(back.views.tau, 0.35);
+  EXPECT_DOUBLE_EQ(back.views.planner.mask.tau, 0.35);
   EXPECT_EQ(back.run.prompt, "a \"red\" cow: spotted");
   ASSERT_TRUE(back.sampler.strength.has_value());
   EXPECT_DOUBLE_EQ(*back.sampler.strength, 0.7);
   EXPECT_FALSE(back.run.depth_prior);
-  EXPECT_EQ(back.geometry.blend, "rnm");
+  EXPECT_EQ(back.geometry.blend.method, NormalBlendMethod::kRnm);
 }
 
 // Found by the config fuzzer (tests/fuzz_corpus/config/crash-*): a double-quoted YAML string
@@ -123,9 +153,9 @@ TEST(Config, ComplexKeysAreInputErrors) {
 
 TEST(Config, PartialFileKeepsOtherValues) {
   const RefineConfig c = parse_config_yaml("views:\n  tau: 0.25\nfusion:\n  octree_depth: 8\n");
-  EXPECT_DOUBLE_EQ(c.views.tau, 0.25);
-  EXPECT_EQ(c.fusion.octree_depth, 8);
-  EXPECT_DOUBLE_EQ(c.geometry.lambda1, 0.008);
+  EXPECT_DOUBLE_EQ(c.views.planner.mask.tau, 0.25);
+  EXPECT_EQ(c.fusion.poisson.octree_depth, 8);
+  EXPECT_DOUBLE_EQ(c.geometry.bini.lambda1, 0.008);
   EXPECT_EQ(parse_config_yaml("").run.resolution, 512);
 }
 
@@ -184,9 +214,9 @@ TEST(Config, RemoteBackendKeys) {
   const RefineConfig back = parse_config_yaml(config_to_yaml(c));
   EXPECT_EQ(back.run.backend, "remote");
   EXPECT_EQ(back.run.endpoint, "http://127.0.0.1:8000");
-  EXPECT_EQ(back.remote.timeout, 30.0);
-  EXPECT_EQ(back.remote.retries, 0);
-  EXPECT_FALSE(back.remote.binary);
+  EXPECT_EQ(back.remote.options.client.call_timeout_s, 30.0);
+  EXPECT_EQ(back.remote.options.client.retries, 0);
+  EXPECT_FALSE(back.remote.options.client.binary);
   EXPECT_EQ(back.remote.token_env, "E3D_TOKEN");
   ::setenv("E3D_TOKEN", "abc", 1);
   const RemoteOptions ro = remote_options(back);

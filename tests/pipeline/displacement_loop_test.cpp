@@ -27,10 +27,10 @@ RefineConfig small_config() {
   RefineConfig c;
   c.run.resolution = 128;
   c.run.max_views = 2;
-  c.views.candidates = 20;
-  c.views.scoring_resolution = 64;
+  c.views.planner.pool_size = 20;
+  c.views.planner.scoring_resolution = 64;
   c.sampler.steps = 6;
-  c.output.faces = 20'000;
+  c.output.options.export_faces = 20'000;
   return c;
 }
 
@@ -73,8 +73,8 @@ TEST(DisplacementLoop, FullRefineKeepsTheInputsUvChartsAndTextureSize) {
   for (const RefineViewRecord& v : r.views) {
     moved += v.vertices_moved;
     if (v.type != RefineType::kSignificant && v.type != RefineType::kMinor) continue;
-    for (const char* name : {"normals_pred.png", "normals_blend.png", "change_region.png",
-                             "delta_depth.exr"}) {
+    for (const char* name :
+         {"normals_pred.png", "normals_blend.png", "change_region.png", "delta_depth.exr"}) {
       EXPECT_TRUE(fs::exists(dir / v.folder / name)) << v.folder << "/" << name;
     }
     if (v.vertices_moved > 0) {

@@ -93,8 +93,8 @@ RefineConfig identity_texture_config() {
   c.run.backend = "identity";
   c.run.texture_only = true;
   c.run.resolution = 128;
-  c.views.candidates = 30;
-  c.views.scoring_resolution = 64;
+  c.views.planner.pool_size = 30;
+  c.views.planner.scoring_resolution = 64;
   return c;
 }
 

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "../temp_dir.hpp"
 #include "core/camera.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
@@ -18,7 +19,6 @@
 #include "eval/image_metrics.hpp"
 #include "io/mesh_io.hpp"
 #include "render/gbuffer.hpp"
-#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {
@@ -41,13 +41,13 @@ RefineConfig small_config() {
   RefineConfig c;
   c.run.resolution = 256;
   c.run.max_views = 3;
-  c.views.candidates = 20;
-  c.views.scoring_resolution = 64;
+  c.views.planner.pool_size = 20;
+  c.views.planner.scoring_resolution = 64;
   c.sampler.steps = 10;
-  c.fusion.points = 60'000;
-  c.fusion.octree_depth = 7;
-  c.output.faces = 4000;
-  c.output.resolution = 1024;
+  c.fusion.poisson.sample_points = 60'000;
+  c.fusion.poisson.octree_depth = 7;
+  c.output.options.export_faces = 4000;
+  c.output.options.atlas.resolution = c.output.options.bake.resolution = 1024;
   return c;
 }
 
@@ -155,7 +155,7 @@ TEST(Refine, RefinedIsSharperThanTheDegradedInput) {
   const Mesh degraded = paper_degraded_copy(original);
   const fs::path dir = temp_dir("sharp");
   RefineConfig config = small_config();
-  config.fusion = RefineConfig{}.fusion;
+  config.fusion = RefineConfig::Fusion{};
   const RefineResult r = refine_mesh(degraded, config, dir);
   std::ifstream vj(dir / "views.json");
   const auto views = nlohmann::json::parse(vj);

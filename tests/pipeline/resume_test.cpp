@@ -34,16 +34,16 @@ RefineConfig small_config() {
   RefineConfig c;
   c.run.resolution = 128;
   c.run.max_views = 4;
-  c.views.candidates = 20;
-  c.views.scoring_resolution = 64;
+  c.views.planner.pool_size = 20;
+  c.views.planner.scoring_resolution = 64;
   c.sampler.steps = 4;
-  c.fusion.points = 20'000;
-  c.fusion.octree_depth = 6;
-  c.output.faces = 1500;
-  c.output.resolution = 256;
+  c.fusion.poisson.sample_points = 20'000;
+  c.fusion.poisson.octree_depth = 6;
+  c.output.options.export_faces = 1500;
+  c.output.options.atlas.resolution = c.output.options.bake.resolution = 256;
   // Views 3 and 4 (scores ≈ 0.6) become minor: the resumed views then refine inside masks that
   // the restored planner's refined set decides.
-  c.views.significant = 0.7;
+  c.views.planner.thresholds.significant = 0.7;
   return c;
 }
 
@@ -144,7 +144,7 @@ TEST(RunState, FingerprintsSeeOneTexelAndOneKey) {
   RefineConfig b = a;
   EXPECT_EQ(config_fingerprint(a), config_fingerprint(b));
   EXPECT_TRUE(differing_config_keys(a, b).empty());
-  b.views.tau = 0.4;
+  b.views.planner.mask.tau = 0.4;
   b.run.max_views = 5;
   EXPECT_NE(config_fingerprint(a), config_fingerprint(b));
   EXPECT_EQ(differing_config_keys(a, b), (std::vector<std::string>{"run.max_views", "views.tau"}));
@@ -257,7 +257,7 @@ TEST(Resume, RefusesAnotherInputOrConfig) {
   EXPECT_NE(m.find("has changed since"), std::string::npos) << m;
 
   RefineConfig changed = config;
-  changed.views.tau = 0.4;
+  changed.views.planner.mask.tau = 0.4;
   changed.sampler.steps = 5;
   m = message_of([&] { (void)refine_mesh(spot, changed, d, {}, {true, "a.obj"}); });
   EXPECT_NE(m.find("sampler.steps (4 then, 5 now)"), std::string::npos) << m;

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -13,7 +14,9 @@
 #include "core/image_ops.hpp"
 #include "core/primitives.hpp"
 #include "diffusion/schedule.hpp"
+#include "models/builtin_prior.hpp"
 #include "models/luminance_relief.hpp"
+#include "models/pixel_codec.hpp"
 #include "render/gbuffer.hpp"
 
 namespace e3d {
@@ -116,9 +119,21 @@ TEST(Registry, BuiltinBackendRunsTheSampler) {
         ++calls;
         return true;
       });
+  // Strength 0.5 of 6 steps: start index int(6 − 3) = 3, so steps 3, 4, 5 run.
   EXPECT_EQ(calls, 3);
   ASSERT_EQ(r.image.height(), 32);
   ASSERT_EQ(r.image.width(), 32);
+  // Cross-check, the same run built by hand from what the backend's header says it is: a pixel
+  // codec at full resolution and make_builtin_prior over the exemplar and the view image's
+  // self-exemplars (½, ¼, ⅛) with builtin_patch_defaults(). Same seed and options: the same bytes.
+  const PixelCodec codec(PixelCodecOptions{1});
+  PriorImages images;
+  images.exemplars = config.exemplars;
+  images.self_exemplar_source = input;
+  const std::unique_ptr<PatchPriorVelocity> prior =
+      make_builtin_prior(codec, images, builtin_patch_defaults());
+  const SampleResult by_hand = sample(codec, *prior, in, o);
+  EXPECT_EQ(r.image, by_hand.image);
   double err = 0.0;
   for (std::size_t i = 0; i < r.image.data().size(); ++i) {
     ASSERT_TRUE(std::isfinite(r.image.data()[i]));
@@ -128,6 +143,36 @@ TEST(Registry, BuiltinBackendRunsTheSampler) {
   // but changed (the prior is not the identity).
   EXPECT_LT(err / static_cast<double>(r.image.data().size()), 0.1);
   EXPECT_GT(err / static_cast<double>(r.image.data().size()), 1e-4);
+}
+
+// A prior whose every patch is the constant c (one constant exemplar, no self-exemplars): the
+// posterior mean E[x0 | x_t] is c at every σ and every pixel, whatever x_t (a weighted mean of
+// equal patches), so each step's x̂0 is the codec's 2c − 1, and the last Euler step, to σ = 0,
+// lands on x̂0 (z − σ·(z − x̂0)/σ): the output is c everywhere, whatever the input image.
+TEST(Registry, BuiltinWithAConstantExemplarReturnsThatConstant) {
+  const float c = 0.3f;
+  BackendConfig config;
+  config.self_exemplars = false;
+  config.exemplars = {Image(20, 24, 3, c)};
+  const std::unique_ptr<Backend> b = make_backend("builtin", config);
+  const Image input = test_image(32, 32);
+  SamplerOptions o = b->sampler_defaults();
+  o.steps = 6;
+  SamplerInput in;
+  in.image = input;
+  double worst_x0 = 0.0;
+  int calls = 0;
+  const SampleResult r =
+      sample(b->codec(), *b->velocity_for(view_of(input)), in, o, [&](const StepInfo& s) {
+        ++calls;
+        for (const float v : s.x0_estimate.data()) {
+          worst_x0 = std::max(worst_x0, static_cast<double>(std::abs(v - (2.0f * c - 1.0f))));
+        }
+        return true;
+      });
+  EXPECT_EQ(calls, 3);
+  EXPECT_LE(worst_x0, 1e-5);
+  EXPECT_LE(max_abs_diff(r.image, Image(32, 32, 3, c)), 1e-5);
 }
 
 // The builtin backend's normals are the luminance relief predictor's with the config's options:

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <cmath>
 #include <limits>
 #include <random>
@@ -69,13 +71,34 @@ TEST(NormalBlend, FlatBaseReturnsDetailForWhiteoutAndRnm) {
   }
 }
 
+// One tilted pair worked by hand from the formulas of normal_blend.hpp: b = (0.6, 0, 0.8) (tilted
+// right), d = (0, 0.6, 0.8) (tilted up). Unlike the flat cases above, this pins every term.
+//   UDN       normalize(0.6, 0.6, 0.8)  = (0.6, 0.6, 0.8) / √1.36
+//   whiteout  normalize(0.6, 0.6, 0.64) = (0.6, 0.6, 0.64) / √1.1296
+//   RNM       t = (0.6, 0, 1.8), u = (0, −0.6, 0.8), t·u / t.z = 1.44 / 1.8 = 0.8:
+//             0.8 t − u = (0.48, 0.6, 0.64), already unit. The same as rotating d by the rotation
+//             about y that takes (0, 0, 1) to b (sin 0.6, cos 0.8): (0.8·0 + 0.6·0.8, 0.6,
+//             −0.6·0 + 0.8·0.8).
+TEST(NormalBlend, HandComputedBlendsOfOneTiltedPair) {
+  const Eigen::Vector3d b(0.6, 0.0, 0.8);
+  const Eigen::Vector3d d(0.0, 0.6, 0.8);
+  EXPECT_LT((blend_udn(b, d) - Eigen::Vector3d(0.6, 0.6, 0.8) / std::sqrt(1.36)).norm(), 1e-12);
+  EXPECT_LT((blend_whiteout(b, d) - Eigen::Vector3d(0.6, 0.6, 0.64) / std::sqrt(1.1296)).norm(),
+            1e-12);
+  EXPECT_LT((blend_rnm(b, d) - Eigen::Vector3d(0.48, 0.6, 0.64)).norm(), 1e-12);
+}
+
 TEST(NormalBlend, RnmRotatesDetailByBaseRotation) {
-  // RNM = the rotation taking (0,0,1) to b applied to d: preserves the angle between b and the
-  // result equal to the angle between (0,0,1) and d.
+  // RNM = the rotation taking (0,0,1) to b applied to d (Barré-Brisebois and Hill 2012). Computed a
+  // second way with Eigen's shortest-arc quaternion from (0,0,1) to b: the same vector, and so the
+  // angle between b and the result equals the angle between (0,0,1) and d.
   const auto bases = random_normals(100, 1.2, 3);
   const auto details = random_normals(100, 1.2, 4);
   for (std::size_t i = 0; i < bases.size(); ++i) {
     const Eigen::Vector3d r = blend_rnm(bases[i], details[i]);
+    const Eigen::Vector3d rotated =
+        Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), bases[i]) * details[i];
+    EXPECT_LT((r - rotated).norm(), 1e-9) << i;
     EXPECT_NEAR(r.dot(bases[i]), details[i].z(), 1e-9);
   }
 }
@@ -117,6 +140,55 @@ TEST(NormalBlend, ImageOutputsUnitFacingCamera) {
       }
     }
     EXPECT_GT(blended, 1000);
+  }
+}
+
+// blend_normals on a map, checked against hand-worked values at chosen pixels: the tilted pair of
+// HandComputedBlendsOfOneTiltedPair (also given unnormalized), a base facing away with a flat
+// detail (clamped to its azimuth at n_z = min_z: (0.6, −0.8)·√(1 − 0.01²), 0.01), a zero and a
+// straight-away detail (both read as flat: the base comes back), and the background (zeros).
+TEST(NormalBlend, ImageBlendsEachPixelByTheFormula) {
+  Image base(4, 4, 3, 0.0f);
+  Image detail(4, 4, 3, 0.0f);
+  Image fg(4, 4, 1, 1.0f);
+  const auto set = [](Image& im, int y, int x, const Eigen::Vector3d& v) {
+    for (int c = 0; c < 3; ++c) im.at(y, x, c) = static_cast<float>(v[c]);
+  };
+  for (int y = 0; y < 4; ++y) {
+    for (int x = 0; x < 4; ++x) {
+      set(base, y, x, {0.0, 0.0, 1.0});
+      set(detail, y, x, {0.0, 0.0, 1.0});
+    }
+  }
+  set(base, 0, 0, {0.6, 0.0, 0.8});  // the tilted pair
+  set(detail, 0, 0, {0.0, 0.6, 0.8});
+  set(base, 0, 1, {1.2, 0.0, 1.6});  // the same, unnormalized
+  set(detail, 0, 1, {0.0, 1.8, 2.4});
+  set(base, 1, 0, {0.6, -0.8, -0.5});  // base facing away, flat detail
+  set(base, 1, 1, {0.0, 0.6, 0.8});    // zero detail
+  set(detail, 1, 1, {0.0, 0.0, 0.0});
+  set(base, 2, 0, {0.0, 0.6, 0.8});  // detail pointing straight away
+  set(detail, 2, 0, {0.0, 0.0, -1.0});
+  fg.at(3, 3) = 0.0f;  // background
+  set(base, 3, 3, {0.3, 0.3, 0.3});
+  const double k = std::sqrt(1.0 - 0.01 * 0.01);
+  const Eigen::Vector3d pair[3] = {Eigen::Vector3d(0.6, 0.6, 0.8) / std::sqrt(1.36),
+                                   Eigen::Vector3d(0.6, 0.6, 0.64) / std::sqrt(1.1296),
+                                   Eigen::Vector3d(0.48, 0.6, 0.64)};
+  for (int mi = 0; mi < 3; ++mi) {
+    NormalBlendOptions o;
+    o.method = kMethods[mi];
+    const Image out = blend_normals(base, detail, &fg, o);
+    const auto at = [&](int y, int x) {
+      return Eigen::Vector3d(out.at(y, x, 0), out.at(y, x, 1), out.at(y, x, 2));
+    };
+    EXPECT_LT((at(0, 0) - pair[mi]).norm(), 1e-6) << mi;
+    EXPECT_LT((at(0, 1) - pair[mi]).norm(), 1e-6) << mi;
+    EXPECT_LT((at(1, 0) - Eigen::Vector3d(0.6 * k, -0.8 * k, 0.01)).norm(), 1e-6) << mi;
+    EXPECT_LT((at(1, 1) - Eigen::Vector3d(0.0, 0.6, 0.8)).norm(), 1e-6) << mi;
+    EXPECT_LT((at(2, 0) - Eigen::Vector3d(0.0, 0.6, 0.8)).norm(), 1e-6) << mi;
+    EXPECT_EQ(at(3, 3), Eigen::Vector3d::Zero()) << mi;
+    EXPECT_LT((at(2, 2) - Eigen::Vector3d(0.0, 0.0, 1.0)).norm(), 1e-6) << mi;  // flat + flat
   }
 }
 

@@ -3,13 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <numeric>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/error.hpp"
@@ -430,29 +430,46 @@ TEST(PackCharts, TenThousandTinyCharts) {
   EXPECT_GT(r.packing_efficiency, 0.6);
 }
 
-// Benchmark (prints the time, asserts only validity): 100k charts as from a 1M-face mesh, at
-// 4096² with the default gutter. Run with
-//   test_atlas --gtest_also_run_disabled_tests --gtest_filter='*HundredThousand*'
-TEST(PackCharts, DISABLED_HundredThousandCharts) {
+// The mix of the old 100k-chart benchmark (rectangles and U shapes, as from a large mesh) at a
+// tenth of the charts, so that it runs with the suite (timing the full size is bench/atlas.cpp's
+// job), at 2048² with gutter 2 (the texels per chart of 100k charts at 6500²). Both shapes must
+// give valid packings (no texel shared, gutters kept, one density), and the rectangle packing is
+// held to a ceiling derived by hand: in kRectangle mode each chart takes at least its minimum-area
+// rectangle w × h (a rectangle's own sides; a U's 4s × 4s square, 16/10 of its area), footprints
+// are more than g apart and g inside the border, so the rectangles grown by g/2 are disjoint in
+// the (R − g)² square: Σ (w D + g)(h D + g) ≤ (R − g)² bounds the density D, and the efficiency is
+// D² Σ area / R² (0.637 here; 0.760 without gutters). Measured: rectangle 0.582 (91% of the
+// ceiling), outline 0.593 (the notches take small charts).
+TEST(PackCharts, TenThousandRectanglesAndUShapes) {
   std::mt19937 rng(1);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::vector<PackChart> charts;
-  for (int i = 0; i < 100000; ++i) {
+  double area = 0.0, sum_wh = 0.0, sum_w_plus_h = 0.0;
+  for (int i = 0; i < 10000; ++i) {
     const double s = 0.2 + 2.0 * u(rng) * u(rng);
-    PackChart c = rectangle_chart(s, s * (0.3 + u(rng)), 6.3 * u(rng));
-    if (i % 2 == 1) c = u_chart(0.3 * s, u(rng));
+    const double h = s * (0.3 + u(rng));
+    PackChart c = rectangle_chart(s, h, 6.3 * u(rng));
+    double bw = s, bh = h;
+    if (i % 2 == 1) {
+      c = u_chart(0.3 * s, u(rng));
+      bw = bh = 4.0 * 0.3 * s;
+    }
+    area += c.surface_area;
+    sum_wh += bw * bh;
+    sum_w_plus_h += bw + bh;
     charts.push_back(c);
   }
-  for (const PackShape shape : {PackShape::kOutline, PackShape::kRectangle}) {
-    const PackOptions options{.shape = shape};
-    const auto t0 = std::chrono::steady_clock::now();
-    const PackResult r = pack_charts(charts, options);
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("[pack] 100k charts, 4096², gutter 4, %s: efficiency %.3f, %d passes, %.2f s\n",
-                shape == PackShape::kOutline ? "outline" : "rectangle", r.packing_efficiency,
-                r.passes, s);
-    expect_valid(charts, r, options, 1e-3);
-  }
+  const int resolution = 2048, gutter = 2;
+  const double g = gutter, R = resolution;
+  // a D² + b D + c = 0 at the largest density the disjoint grown rectangles allow.
+  const double a = sum_wh, b = g * sum_w_plus_h, c = 10000 * g * g - (R - g) * (R - g);
+  const double d_max = (-b + std::sqrt(b * b - 4 * a * c)) / (2 * a);
+  const double ceiling = d_max * d_max * area / (R * R);
+  std::printf("[pack] rectangle ceiling %.4f\n", ceiling);
+  const Measured m = pack_both(charts, resolution, gutter, "10k rectangles and U shapes");
+  EXPECT_LE(m.rectangle, ceiling);
+  EXPECT_GT(m.rectangle, 0.85 * ceiling);
+  EXPECT_GT(m.outline, m.rectangle);
 }
 
 TEST(PackCharts, ConcaveChartsTakeSmallerOnesInTheirNotches) {

@@ -263,60 +263,87 @@ Mesh subdivide(const Mesh& mesh) {
   return out;
 }
 
-// The issue's settings, one-off (minutes, GBs; not part of the normal run):
-//   test_bake --gtest_also_run_disabled_tests --gtest_filter='*IssueSettings*'
-// Round trips with 512² views and a 4096² texture, then the full export of spot subdivided to
-// 374,784 faces: decimated to 100k, atlas, bake at 4096² (the bake seconds of a 100k-face mesh).
-TEST(RoundTrip, DISABLED_IssueSettings) {
-  const RoundTrip rt(512);
-  ExportOptions options;  // 100k faces, 4096² atlas and texture
-  ExportStats stats;
-  const Mesh baked = make_export_mesh(rt.spot.mesh, rt.projection, {}, options, &stats);
-  BakeStats keep_stats;
-  const Mesh kept = bake_into_input_uvs(rt.spot.mesh, rt.projection, {}, &keep_stats);
-  const MeshRenderer ra(baked), rb(kept);
-  double worst_a = 1e9, worst_b = 1e9;
-  for (const Camera& cam : rt.test_views()) {
-    worst_a = std::min(worst_a, render_psnr(*rt.renderer, ra, cam));
-    worst_b = std::min(worst_b, render_psnr(*rt.renderer, rb, cam));
+// Distance from p to the closed triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
+double point_triangle_distance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                               const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return (p - a).norm();
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return (p - b).norm();
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).norm();
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return (p - c).norm();
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
   }
-  EXPECT_GE(worst_a, 30.0);
-  EXPECT_GE(worst_b, 33.0);
-  std::printf(
-      "[ issue (a) ] 4096² atlas + bake: worst PSNR %.2f dB over 8 views at 512²; "
-      "atlas %.2f s, bake %.2f s, total %.2f s\n",
-      worst_a,
-      stats.atlas.seconds_charts + stats.atlas.seconds_parameterize + stats.atlas.seconds_pack,
-      stats.bake.seconds, stats.seconds_total);
-  std::printf("[ issue (b) ] keep-UVs bake (%d²): worst PSNR %.2f dB; %.2f s\n",
-              rt.spot.mesh.materials[0].base_color_texture->width(), worst_b, keep_stats.seconds);
+  const double denom = 1.0 / (va + vb + vc);
+  return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
+}
 
-  const Mesh dense = subdivide(subdivide(subdivide(rt.spot.mesh)));
-  ExportStats big;
-  const Mesh exported = make_export_mesh(dense, rt.projection, {}, options, &big);
-  EXPECT_LE(exported.faces.size(), 100'000u);
-  const MeshRenderer re(exported);
-  double worst_e = 1e9;
-  for (const Camera& cam : rt.test_views()) {
-    worst_e = std::min(worst_e, render_psnr(*rt.renderer, re, cam));
+// The largest distance from a vertex of `m` to the surface of `surface` (brute force).
+double max_vertex_distance(const Mesh& m, const Mesh& surface) {
+  double worst = 0.0;
+  for (const Eigen::Vector3f& pf : m.positions) {
+    const Eigen::Vector3d p = pf.cast<double>();
+    double best = 1e300;
+    for (const auto& f : surface.faces) {
+      best = std::min(best, point_triangle_distance(
+                                p, surface.positions[static_cast<std::size_t>(f[0])].cast<double>(),
+                                surface.positions[static_cast<std::size_t>(f[1])].cast<double>(),
+                                surface.positions[static_cast<std::size_t>(f[2])].cast<double>()));
+    }
+    worst = std::max(worst, best);
   }
-  std::printf(
-      "[ issue export ] %zu → %lld faces: decimate %.2f s, atlas %d charts %.1f%% packed "
-      "%.2f s, bake 4096² %.2f s (raster + colour %.2f, fill %.2f, pad %.2f; %lld covered, "
-      "%lld unseen), total %.2f s; worst PSNR %.2f dB\n",
-      dense.faces.size(), static_cast<long long>(big.faces), big.seconds_decimate, big.atlas.charts,
-      100.0 * big.atlas.packing_efficiency,
-      big.atlas.seconds_charts + big.atlas.seconds_parameterize + big.atlas.seconds_pack,
-      big.bake.seconds, big.bake.seconds_raster, big.bake.seconds_fill, big.bake.seconds_pad,
-      static_cast<long long>(big.bake.covered_texels),
-      static_cast<long long>(big.bake.unseen_texels), big.seconds_total, worst_e);
-  // The same bake with a source that costs nothing: the baker's own share.
-  BakeStats own;
-  (void)bake_texture(exported, PositionColor{}, {}, &own);
-  std::printf(
-      "[ issue export ] 4096² bake of the 100k-face export with an affine source: %.2f s "
-      "(raster %.2f, pad %.2f)\n",
-      own.seconds, own.seconds_raster, own.seconds_pad);
+  return worst;
+}
+
+// The export's decimation of a dense mesh (the case the issue's one-off run measured at 374,784 →
+// 100k faces and 4096², minutes and GBs), reduced to run with the suite: spot subdivided once
+// (23,424 faces) exported to at most 8,000, atlas and bake at 1024². Midpoint subdivision without
+// smoothing keeps spot's surface exactly, and the decimation can remove midpoints at zero quadric
+// error (each lies on an edge of spot's; moving along it stays on its two faces), so the export
+// lies on spot's surface: every vertex within float rounding of it (measured 2e-8), hence its
+// bounding box inside spot's (and near it: measured 1.6e-4 at one corner, of a 1.51 diagonal).
+// Its renders must then match the original's as well as the undecimated export's do (test (a):
+// worst 41.5 dB; the dense one measured 41.4), within 1 dB per view.
+TEST(RoundTrip, DenseMeshDecimatesBackToTheOriginalSurface) {
+  const RoundTrip rt;
+  const Mesh dense = subdivide(rt.spot.mesh);
+  ASSERT_EQ(dense.faces.size(), 4 * rt.spot.mesh.faces.size());
+  ExportOptions options;
+  options.export_faces = 8000;
+  options.bake.resolution = kTextureSize;
+  options.atlas.resolution = kTextureSize;
+  const Mesh exported = make_export_mesh(dense, rt.projection, {}, options);
+  const Mesh undecimated = make_export_mesh(rt.spot.mesh, rt.projection, {}, options);
+  EXPECT_LE(exported.faces.size(), 8000u);
+  EXPECT_GT(exported.faces.size(), 7000u);
+  EXPECT_LT(max_vertex_distance(exported, rt.spot.mesh), 1e-6);
+  const Bounds a = bounding_box(rt.spot.mesh);
+  const Bounds b = bounding_box(exported);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_GE(b.min[k], a.min[k] - 1e-6f) << k;
+    EXPECT_LE(b.max[k], a.max[k] + 1e-6f) << k;
+  }
+  EXPECT_LT((a.min - b.min).norm(), 1e-3f * a.diagonal());
+  EXPECT_LT((a.max - b.max).norm(), 1e-3f * a.diagonal());
+  const MeshRenderer renderer(exported), reference(undecimated);
+  double worst = 1e9;
+  for (const Camera& cam : rt.test_views()) {
+    const double p = render_psnr(*rt.renderer, renderer, cam);
+    const double q = render_psnr(*rt.renderer, reference, cam);
+    worst = std::min(worst, p);
+    EXPECT_GE(p, q - 1.0) << "yaw " << cam.yaw_deg << " pitch " << cam.pitch_deg;
+  }
+  std::printf("[ dense export ] %zu → %zu faces; worst PSNR %.2f dB\n", dense.faces.size(),
+              exported.faces.size(), worst);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
-// The refinement loop end to end at low resolution on the example (issue 6): every stage's output
-// exists and is finite, the result loads in the input's frame, texture-only keeps UVs and faces.
-// The issue's sharpness criterion is the disabled test below (not met yet).
+// The refinement loop end to end at low resolution on the example (issue 6): the planned views and
+// their records, the first view's mask, score and render recomputed independently, the result in
+// the input's frame and textured with the refined views; texture-only keeps the input's buffers;
+// the issue's sharpness criterion.
 #include "pipeline/refine.hpp"
 
 #include <gtest/gtest.h>
@@ -11,13 +12,17 @@
 #include <nlohmann/json.hpp>
 
 #include "core/camera.hpp"
+#include "core/camera_json.hpp"
 #include "core/error.hpp"
 #include "core/image_io.hpp"
+#include "core/image_ops.hpp"
+#include "core/mesh_check.hpp"
 #include "core/transform.hpp"
 #include "eval/degrade.hpp"
 #include "eval/image_metrics.hpp"
 #include "io/mesh_io.hpp"
 #include "render/gbuffer.hpp"
+#include "views/planner.hpp"
 #include "../temp_dir.hpp"
 
 namespace e3d {
@@ -27,13 +32,6 @@ namespace fs = std::filesystem;
 
 fs::path temp_dir(const std::string& name) {
   return testing_fixture::fresh_dir("e3d_refine", name, false);
-}
-
-bool all_finite(const Image& im) {
-  for (const float v : im.data()) {
-    if (std::isnan(v)) return false;
-  }
-  return true;
 }
 
 // A small, fast configuration: 256 px views, 3 views, coarse fusion and a small export.
@@ -58,6 +56,52 @@ Mesh degraded_copy(const Mesh& original) {
   return degrade(original, dopt);
 }
 
+// The mean of `values` over `foreground` (both H×W×1, foreground > 0.5).
+double mean_over(const Image& values, const Image& foreground) {
+  double sum = 0.0, n = 0.0;
+  for (std::size_t i = 0; i < foreground.data().size(); ++i) {
+    if (foreground.data()[i] > 0.5f) {
+      sum += values.data()[i];
+      n += 1.0;
+    }
+  }
+  return sum / n;
+}
+
+// A supersampled render over white, as the loop renders its views.
+GBuffer render_view(const MeshRenderer& r, const Camera& cam) {
+  RenderOptions ro;
+  ro.supersample = true;
+  return r.render(cam, ro);
+}
+
+// A view's PNG written by the loop (RGBA) over white.
+Image view_png(const fs::path& folder, const char* name) {
+  return over_white(read_image(folder / name));
+}
+
+// 8-bit PNG rounding moves each channel by at most δ = 0.5/255, so a colour a·rgb + (1 − a)
+// composited from a rounded rgb and a rounded a moves by at most a·δ + (1 − rgb)·δ + δ² ≈ 2δ =
+// 1/255: PSNR ≥ 20·log10(255) = 48.1 dB against the unrounded render.
+constexpr double kPngRoundTripPsnr = 48.0;
+
+// The loop end to end (the paper's Poisson fusion) on spot's degraded copy, checked against what
+// can be worked out independently of the loop:
+//   - views.json: the first three views of the main schedule (views/presets.hpp: yaw 0, 90, 180 at
+//     pitch 0, source "main"), each typed by its score with the planner's thresholds;
+//   - the first view, before anything is refined: every foreground pixel is unrefined, so its
+//     mask is the foreground and its score the mean camera cosine over the foreground (0.7196),
+//     both recomputed here from a render of the normalized input with the recorded camera, which
+//     is fit_camera's of that input; its render.png is that render (to PNG rounding);
+//   - refined.png stays close to render.png (strength 0.5 keeps the content: measured 30.3 to
+//     32.9 dB, floor 26);
+//   - the export: at most output.faces = 4,000 faces (decimation reaches its target: 4,000), in
+//     the input's frame: every face of its bounding box within 3% of the input's largest extent
+//     of the input's (Poisson at octree depth 7 rounds thin parts off by a few cells of 1/128 of
+//     the box; measured at most 2.5%), and textured with the refined views: its renders from the
+//     three views against the input's have PSNR ≥ 22 dB (measured 24.3 to 25.3; the input's own
+//     shape with its texture dropped scores 9.8 to 11.2, and the original spot against its
+//     blurred copy 19.4 to 21.0).
 TEST(Refine, EndToEndOnSpotWritesEveryStage) {
   const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
   const Mesh degraded = degraded_copy(original);
@@ -71,42 +115,83 @@ TEST(Refine, EndToEndOnSpotWritesEveryStage) {
 
   // Run directory.
   EXPECT_TRUE(fs::exists(dir / "config.yaml"));
-  EXPECT_TRUE(fs::exists(dir / "views.json"));
   EXPECT_TRUE(fs::exists(dir / "summary.png"));
   EXPECT_TRUE(fs::exists(dir / "refined.glb"));
   std::ifstream vj(dir / "views.json");
   const auto views = nlohmann::json::parse(vj);
-  ASSERT_GE(views.size(), 3u);
-  int refined = 0;
-  for (const auto& v : views) {
-    if (v["type"] == "skip") continue;
-    ++refined;
+  ASSERT_EQ(views.size(), 3u);
+  const double yaws[3] = {0.0, 90.0, 180.0};
+  const RefineThresholds thresholds;
+  for (int i = 0; i < 3; ++i) {
+    const auto& v = views[static_cast<std::size_t>(i)];
+    EXPECT_EQ(v["order"], i);
+    EXPECT_EQ(v["yaw"].get<double>(), yaws[i]);
+    EXPECT_EQ(v["pitch"].get<double>(), 0.0);
+    EXPECT_EQ(v["source"], "main");
+    EXPECT_EQ(v["type"], to_string(refine_type(v["score"].get<double>(), thresholds)));
+    EXPECT_NE(v["type"], "skip");
     const fs::path f = dir / v["folder"].get<std::string>();
-    for (const char* name : {"render.png", "mask.png", "refined.png", "depth_prior.exr"}) {
+    for (const char* name : {"render.png", "mask.png", "refined.png", "depth_prior.exr",
+                             "normals_pred.png", "normals_base.png", "normals_blend.png",
+                             "depth.exr", "filter_mask.png"}) {
       EXPECT_TRUE(fs::exists(f / name)) << f / name;
     }
-    if (v["type"] == "significant" || v["type"] == "minor") {
-      for (const char* name : {"normals_pred.png", "normals_base.png", "normals_blend.png",
-                               "depth.exr", "filter_mask.png"}) {
-        EXPECT_TRUE(fs::exists(f / name)) << f / name;
-      }
-      EXPECT_TRUE(all_finite(read_image(f / "normals_blend.png")));
+    const Image render = read_image(f / "render.png");
+    Image fg(render.height(), render.width(), 1);
+    for (std::size_t k = 0; k < fg.data().size(); ++k) {
+      fg.data()[k] = render.data()[4 * k + 3] > 0.5f ? 1.0f : 0.0f;
     }
-    EXPECT_TRUE(all_finite(read_image(f / "refined.png")));
+    EXPECT_GT(psnr(view_png(f, "refined.png"), over_white(render), &fg), 26.0) << f;
   }
-  EXPECT_EQ(refined, 3);
 
-  // The result loads, lands in the input's frame, and is textured.
+  // The first view, from the normalized input as the loop normalizes it.
+  Mesh lq = degraded;
+  sanitize_mesh(lq, "the degraded copy");
+  const Similarity to_unit = normalize_mesh(lq);
+  const MeshRenderer lq_renderer(lq);
+  {
+    const Camera cam = camera_from_json(views[0]["camera"], "view 0");
+    const Camera fit = fit_camera(lq, 0.0, 0.0, 256, 256);
+    EXPECT_EQ(cam.half_extent, fit.half_extent);
+    EXPECT_EQ(cam.distance, fit.distance);
+    const GBuffer g = render_view(lq_renderer, cam);
+    EXPECT_NEAR(views[0]["score"].get<double>(), mean_over(g.cosine, g.foreground), 1e-9);
+    EXPECT_EQ(views[0]["type"], "significant");  // 0.72 ≥ 0.5
+    const fs::path f = dir / views[0]["folder"].get<std::string>();
+    const Image mask = read_image(f / "mask.png");
+    ASSERT_EQ(mask.data().size(), g.foreground.data().size());
+    int differ = 0;
+    for (std::size_t k = 0; k < mask.data().size(); ++k) {
+      differ += (mask.data()[k] > 0.5f) != (g.foreground.data()[k] > 0.5f) ? 1 : 0;
+    }
+    EXPECT_EQ(differ, 0);
+    EXPECT_GE(psnr(view_png(f, "render.png"), over_white(g.color), &g.foreground),
+              kPngRoundTripPsnr);
+  }
+
+  // The result loads, lands in the input's frame, and carries the refined texture.
   const Mesh out = read_mesh(dir / "refined.glb");
-  ASSERT_FALSE(out.faces.empty());
   EXPECT_LE(static_cast<std::int64_t>(out.faces.size()), 4000);
+  EXPECT_GE(static_cast<std::int64_t>(out.faces.size()), 3800);
+  ASSERT_FALSE(out.materials.empty());
+  ASSERT_NE(out.materials[0].base_color_texture, nullptr);
   const Bounds bi = bounding_box(degraded);
   const Bounds bo = bounding_box(out);
-  EXPECT_LT((bi.center() - bo.center()).norm(), 0.05f * bi.diagonal());
-  EXPECT_NEAR(bo.diagonal(), bi.diagonal(), 0.1f * bi.diagonal());
-  ASSERT_FALSE(out.materials.empty());
-  EXPECT_NE(out.materials[0].base_color_texture, nullptr);
-
+  const float tolerance = 0.03f * bi.extent().maxCoeff();
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(bo.min[k], bi.min[k], tolerance) << k;
+    EXPECT_NEAR(bo.max[k], bi.max[k], tolerance) << k;
+  }
+  Mesh out_unit = out;
+  apply_similarity(out_unit, to_unit);
+  const MeshRenderer out_renderer(out_unit);
+  for (const auto& v : views) {
+    const Camera cam = camera_from_json(v["camera"], "view");
+    const GBuffer g = render_view(lq_renderer, cam);
+    const double p =
+        psnr(over_white(render_view(out_renderer, cam).color), over_white(g.color), &g.foreground);
+    EXPECT_GT(p, 22.0) << v["folder"];
+  }
   fs::remove_all(dir);
 }
 
@@ -191,6 +276,12 @@ TEST(Refine, RefinedIsSharperThanTheDegradedInput) {
   fs::remove_all(dir);
 }
 
+// Texture-only: the geometry stages do not run and the export keeps the input's buffers (its
+// positions too, byte for byte: export_model writes the input's own), re-baking its texture at its
+// size from the refined views. So, from each view's recorded camera, the export renders like that
+// view's refined.png (the image the bake projected: measured 34.7 and 34.3 dB, floor 32), closer
+// than the input does (27.5 and 31.2 dB: the bake changed the texture, by at least 2 dB here), and
+// the first view's render.png is the input's own render (nothing refined yet; to PNG rounding).
 TEST(Refine, TextureOnlyKeepsUvsAndTopology) {
   const Mesh input = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
   RefineConfig c = small_config();
@@ -200,9 +291,47 @@ TEST(Refine, TextureOnlyKeepsUvsAndTopology) {
   const RefineResult r = refine_mesh(input, c, dir);
   ASSERT_EQ(r.mesh.faces.size(), input.faces.size());
   EXPECT_EQ(r.mesh.uvs.size(), input.uvs.size());
+  ASSERT_EQ(r.mesh.positions.size(), input.positions.size());
   EXPECT_TRUE(std::equal(r.mesh.faces.begin(), r.mesh.faces.end(), input.faces.begin()));
   EXPECT_TRUE(std::equal(r.mesh.uv_faces.begin(), r.mesh.uv_faces.end(), input.uv_faces.begin()));
   EXPECT_TRUE(std::equal(r.mesh.uvs.begin(), r.mesh.uvs.end(), input.uvs.begin()));
+  EXPECT_TRUE(
+      std::equal(r.mesh.positions.begin(), r.mesh.positions.end(), input.positions.begin()));
+  ASSERT_FALSE(r.mesh.materials.empty());
+  ASSERT_NE(r.mesh.materials[0].base_color_texture, nullptr);
+  const Image& tex = *r.mesh.materials[0].base_color_texture;
+  const Image& tex_in = *input.materials[0].base_color_texture;
+  EXPECT_EQ(tex.width(), tex_in.width());
+  EXPECT_EQ(tex.height(), tex_in.height());
+
+  std::ifstream vj(dir / "views.json");
+  const auto views = nlohmann::json::parse(vj);
+  ASSERT_EQ(views.size(), 2u);
+  Mesh in_unit = input;
+  const Similarity to_unit = normalize_mesh(in_unit);
+  Mesh out_unit = r.mesh;
+  apply_similarity(out_unit, to_unit);
+  const MeshRenderer in_renderer(in_unit), out_renderer(out_unit);
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    const auto& v = views[i];
+    EXPECT_EQ(v["yaw"].get<double>(), 90.0 * static_cast<double>(i));  // main schedule
+    const fs::path f = dir / v["folder"].get<std::string>();
+    for (const char* name : {"normals_pred.png", "normals_blend.png", "depth.exr", "mesh.ply"}) {
+      EXPECT_FALSE(fs::exists(f / name)) << f / name;  // no geometry stage
+    }
+    const Camera cam = camera_from_json(v["camera"], "view");
+    const GBuffer g = render_view(in_renderer, cam);
+    const Image refined = view_png(f, "refined.png");
+    const double out_vs_refined =
+        psnr(over_white(render_view(out_renderer, cam).color), refined, &g.foreground);
+    const double in_vs_refined = psnr(over_white(g.color), refined, &g.foreground);
+    EXPECT_GT(out_vs_refined, 32.0) << f;
+    EXPECT_GT(out_vs_refined, in_vs_refined + 2.0) << f;
+    if (i == 0) {
+      EXPECT_GE(psnr(view_png(f, "render.png"), over_white(g.color), &g.foreground),
+                kPngRoundTripPsnr);
+    }
+  }
   fs::remove_all(dir);
 }
 

@@ -220,21 +220,19 @@ Image render_over_white(const Mesh& unit_mesh, const Camera& cam) {
 }
 
 // The issue's sharpness criterion: the refined model's renders have a smaller RAPSD high-band gap
-// to the original's than the degraded input's, summed over the refined views (yaw 0 / 90 / 180,
-// 256 px, over white, one camera fitted to the degraded input). The views are small (256 px, 10
-// steps, 20 candidates, a small export) but the fusion runs at its defaults (1M points, octree
-// depth 9): at the depth 7 of small_config() Poisson rounds off the silhouette (ears, horns, tail,
-// hooves), whose edges carry much of a 256-px render's high band, and the gap ends above the
-// input's whatever the texture does. Measured (2026-12-12, built-in backend):
-//   degraded input                                    1.09 / 1.32 / 1.63   sum 4.03
-//   refined, fusion depth 9 (this test)               1.01 / 0.71 / 1.40   sum 3.12
-//   the same with fusion depth 7, 60k points          1.14 / 2.16 / 1.76   sum 5.05
-// Where the gain comes from, from a copy of this run through the CLI with `elevate3d render`
-// cameras (sums over the three views; degraded 3.98 there): the geometry-only ablation alone ends
-// at 3.78 (the fused surface's silhouette is closer to the original's than the decimated one's),
-// the old trapezoid aggregation of the patch prior at 3.51, the tent aggregation (the built-in
-// default) at 3.31. Inside the body, away from the silhouette, texture-only and full runs are both
-// sharper than the degraded input. About 75 s on 2 cores, most of it one-thread Poisson.
+// to the original's than the degraded input's, summed over the refined views (the first three of
+// the main schedule: yaw 0 / 90 / 180 at pitch 0; 256 px, over white, one camera fitted to the
+// degraded input). The views are small (256 px, 10 steps, 20 candidates, a small export) and the
+// fusion is the default one, which since issue 16 is the residual displacement (RefineConfig{}'s
+// fusion.method), not Poisson. Measured (2026-12-20, built-in backend, displacement):
+//   degraded input                                    1.086 / 1.322 / 1.625   sum 4.033
+//   refined (this test)                               0.852 / 1.559 / 1.467   sum 3.878
+// (the side view, yaw 90, ends above the input's; the sum is the criterion). Before issue 16 the
+// default was Poisson at 1M points and octree depth 9, measured 2026-12-12 at 1.01 / 0.71 / 1.40,
+// sum 3.12 (at depth 7 with 60k points Poisson rounded the silhouette off: 5.05); from a copy of
+// that run through the CLI (degraded 3.98 there) the geometry-only ablation ended at 3.78, the old
+// trapezoid aggregation of the patch prior at 3.51, the tent aggregation at 3.31. About 30 s on 2
+// cores.
 TEST(Refine, RefinedIsSharperThanTheDegradedInput) {
   const Mesh original = read_mesh(fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
   const Mesh degraded = paper_degraded_copy(original);
@@ -269,6 +267,11 @@ TEST(Refine, RefinedIsSharperThanTheDegradedInput) {
     ++compared;
   }
   ASSERT_EQ(compared, 3);
+  ASSERT_EQ(views.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(views[static_cast<std::size_t>(i)]["yaw"].get<double>(), 90.0 * i);
+    EXPECT_EQ(views[static_cast<std::size_t>(i)]["pitch"].get<double>(), 0.0);
+  }
   RecordProperty("gap_lq", std::to_string(gap_lq));
   RecordProperty("gap_refined", std::to_string(gap_rf));
   std::printf("RAPSD high-band gap to the original: degraded %.3f, refined %.3f\n", gap_lq, gap_rf);

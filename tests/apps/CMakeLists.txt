@@ -14,8 +14,11 @@ add_dependencies(test_integrate_cli elevate3d)
 e3d_add_test(test_refine_cli SOURCES refine_cli_test.cpp LIBS elevate3d_io elevate3d_core)
 target_compile_definitions(test_refine_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_refine_cli elevate3d)
-# `elevate3d eval` end to end on spot at low resolution, and its refusals (issue 7).
-e3d_add_test(test_eval_cli SOURCES eval_cli_test.cpp LIBS elevate3d_io elevate3d_core)
+# `elevate3d eval` end to end on spot at low resolution (its numbers recomputed from renders made
+# here), on a sphere against scaled copies (geometry metrics derived by hand), and its refusals
+# (issue 7).
+e3d_add_test(test_eval_cli SOURCES eval_cli_test.cpp
+  LIBS elevate3d_io elevate3d_render elevate3d_eval elevate3d_core)
 target_compile_definitions(test_eval_cli PRIVATE E3D_CLI="$<TARGET_FILE:elevate3d>")
 add_dependencies(test_eval_cli elevate3d)
 # `elevate3d benchmark` on two tiny assets at a very low resolution (issue 7).

@@ -2,12 +2,13 @@
 find_package(yaml-cpp REQUIRED)
 add_library(elevate3d_pipeline STATIC
   config.cpp
+  config_keys.cpp
 )
 target_link_libraries(elevate3d_pipeline
   PUBLIC elevate3d_core
   PRIVATE yaml-cpp)
 # The loop itself: every stage library below it.
-target_sources(elevate3d_pipeline PRIVATE refine.cpp)
+target_sources(elevate3d_pipeline PRIVATE refine.cpp refine_geometry.cpp)
 target_link_libraries(elevate3d_pipeline
   PUBLIC elevate3d_texture elevate3d_views
   PRIVATE elevate3d_geometry elevate3d_backends elevate3d_io elevate3d_render

@@ -31,6 +31,7 @@
 #include "geometry/simplify.hpp"
 #include "geometry/unproject.hpp"
 #include "io/mesh_io.hpp"
+#include "pipeline/refine_detail.hpp"
 #include "pipeline/run_state.hpp"
 #include "render/depth_control.hpp"
 #include "render/gbuffer.hpp"
@@ -38,15 +39,10 @@
 #include "texture/projection_texture.hpp"
 
 namespace e3d {
+using namespace refine_detail;
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
 // run.threads for every OpenMP region of the run, the caller's count restored afterwards. The
 // result does not depend on it (reductions run in fixed blocks or sequentially; Poisson, whose
 // sums are scheduling-dependent, keeps one thread).
@@ -63,15 +59,6 @@ class ThreadCount {
   int previous_;
 };
 
-// The seed of view `order`: the run's seed mixed with the view index (DESIGN.md section 2), so
-// that a run is reproducible and every view draws its own stream (splitmix64 finalizer).
-std::uint64_t view_seed(std::uint64_t run_seed, int order) {
-  std::uint64_t z = run_seed + 0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(order + 1);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // The refined image cut out with the rendered silhouette (DESIGN.md section 5, last item): RGB
 // from the sampler, alpha the render's coverage (our sampler keeps the silhouette, so no
 // segmenter is needed).
@@ -85,15 +72,6 @@ Image cut_out(const Image& rgb, const Image& render_rgba) {
     const float a = r[4 * i + 3];
     for (int c = 0; c < 3; ++c) d[4 * i + c] = a > 0.0f ? s[3 * i + c] : 1.0f;
     d[4 * i + 3] = a;
-  }
-  return out;
-}
-
-// kept = foreground ∧ ¬mask: the pixels that get λ2 (outside the refinement mask).
-Image kept_mask(const Image& mask, const Image& foreground) {
-  Image out(mask.height(), mask.width(), 1);
-  for (std::size_t i = 0; i < out.data().size(); ++i) {
-    out.data()[i] = foreground.data()[i] > 0.5f && mask.data()[i] <= 0.5f ? 1.0f : 0.0f;
   }
   return out;
 }
@@ -184,61 +162,6 @@ BackendConfig backend_config(const RefineConfig& c, const Similarity& to_unit) {
   }
   return bc;
 }
-
-bool displacement_fusion(const RefineConfig& c) { return c.fusion.method == "displacement"; }
-
-struct Loop {
-  Loop(const RefineConfig& c, const fs::path& dir, const RefineCallbacks& cb)
-      : config(c),
-        run_dir(dir),
-        callbacks(cb),
-        resolution(c.run.resolution),
-        geometry(!c.run.texture_only),
-        projection(c.texture),
-        refined_projection(projection) {}
-
-  const RefineConfig& config;
-  const fs::path& run_dir;
-  const RefineCallbacks& callbacks;
-  int resolution = 512;
-  bool geometry = true;                          // not texture-only
-  Mesh base;                                     // the normalized input
-  Mesh current;                                  // M_i
-  std::shared_ptr<const MeshRenderer> renderer;  // of `current`
-  std::optional<ViewPlanner> planner;
-  ProjectionTexture projection;
-  RefinedProjection refined_projection;  // of `projection`: shown over a textured mesh
-  std::vector<Camera> projection_cameras;
-  std::vector<Mesh> patches;
-  std::vector<Camera> patch_cameras;
-  std::optional<Image> reference;
-  std::optional<Image> reference_depth;  // the reference view's depth control (H×W×1)
-  RunCheckpoint checkpoint;              // counts, flags and the records of the finished views
-  // The fusion whose mesh.rawmesh the current view's fusion made obsolete (−1: none): a resume
-  // reads only the last fusion's, so the older copy goes once the new checkpoint is on disk.
-  int superseded_fusion = -1;
-  // The run's models, built once (backends/registry.hpp) and used by every view.
-  std::unique_ptr<Backend> backend;
-  // Displacement fusion: which view moved each position last (geometry/displacement.hpp).
-  DisplacementState displacement;
-  bool warned_face_cap = false;
-};
-
-// What one refined view produced (empty layers where a stage did not run).
-struct ViewWork {
-  GBuffer g;
-  ViewAssessment assessment;
-  Camera camera;
-  Image render_rgb, refined_rgb, refined;
-  Image pred, base_n, blend, null_blend, depth_out, filter;
-  Image region, delta_depth;  // displacement fusion: φ and Δz
-  Mesh patch;
-  bool did_geometry = false;
-  bool fused = false;
-  bool set_reference = false;  // this view's refined_rgb became the reference
-  Image depth_control;         // the view's depth conditioning (render/depth_control.hpp)
-  ViewContext context;         // what the backend is told about the view
-};
 
 // Deviation (see refine.hpp): the main schedule's coarse renders of the input seed the projection
 // texture, unrefined.
@@ -384,107 +307,6 @@ void refine_texture(Loop& loop, ViewWork& w, int order) {
     w.refined_rgb = sr.image;
   }
   w.refined = cut_out(w.refined_rgb, w.g.color);
-}
-
-// Detail normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
-// patch, and for the displacement fusion the null blend (the same pipeline on the render's own
-// normals), whose difference with the target is what the view asks to change.
-void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
-  const RefineConfig& config = loop.config;
-  const GBuffer& g = w.g;
-  auto t0 = Clock::now();
-  w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
-  w.base_n = l0_smooth_normals(g.normal, g.foreground, config.geometry.l0);
-  const NormalBlendOptions& nb = config.geometry.blend;
-  w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
-  if (displacement_fusion(config)) {
-    w.null_blend = blend_normals(w.base_n, g.normal, &g.foreground, nb);
-    rec.seconds["normals"] = seconds_since(t0);
-    w.did_geometry = true;
-    return;
-  }
-  rec.seconds["normals"] = seconds_since(t0);
-
-  t0 = Clock::now();
-  BiniInput bi;
-  bi.normals = w.blend;
-  bi.mask = g.foreground;
-  BiniOptions bo = config.geometry.bini;
-  bo.pixel_size = pixel_size(w.camera);
-  bo.throw_on_max_iterations = false;
-  if (config.run.depth_prior) {
-    bi.prior_depth = g.depth;
-    bi.kept_mask = kept_mask(w.assessment.mask, g.foreground);
-  } else {
-    bo.lambda1 = 0.0;
-    bo.lambda2 = 0.0;
-  }
-  const BiniResult br = integrate_bini(bi, bo);
-  rec.bini_outer_iterations = br.outer_iterations;
-  rec.bini_converged = br.converged;
-  w.depth_out = br.depth;
-  w.filter = reliability_mask(br.w_u, br.w_v, g.foreground, config.geometry.filter);
-  w.patch = patch_mesh(w.depth_out, w.blend, w.filter, w.camera);
-  rec.patch_vertices = static_cast<std::int64_t>(w.patch.positions.size());
-  rec.seconds["bini"] = seconds_since(t0);
-  w.did_geometry = true;
-}
-
-// The current mesh changed (a fusion or a displacement): it becomes M̃_i, rendered anew.
-void mesh_changed(Loop& loop, ViewWork& w, int order) {
-  loop.checkpoint.geometry_changed = true;
-  loop.superseded_fusion = loop.checkpoint.last_fusion_order;
-  loop.checkpoint.last_fusion_order = order;
-  loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
-  w.fused = true;
-}
-
-// Fusion by residual displacement (geometry/displacement.hpp): only what the view asks changes;
-// a view whose target normals are the null blend's leaves the mesh bit-identical.
-void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
-  const auto t0 = Clock::now();
-  DisplacementView dv;
-  dv.render = w.g;
-  dv.target_normals = w.blend;
-  dv.null_normals = w.null_blend;
-  dv.refine_mask = w.assessment.mask;
-  dv.far_render = loop.renderer->render(opposite_camera(w.camera));
-  DisplacementResult r =
-      displace_view(loop.current, dv, loop.displacement, loop.config.fusion.displacement);
-  w.region = std::move(r.region);
-  w.delta_depth = std::move(r.delta_depth);
-  rec.vertices_moved = r.stats.vertices_moved;
-  rec.faces_cap_hit = r.stats.cap_hit;
-  if (r.stats.cap_hit && !loop.warned_face_cap) {
-    spdlog::warn(
-        "refine: view {} reached the mesh's face cap (fusion.max_faces = {}); later views "
-        "subdivide no further — raise it with --set fusion.max_faces=N for finer detail",
-        order + 1, loop.config.fusion.displacement.max_faces);
-    loop.warned_face_cap = true;
-  }
-  if (r.stats.vertices_moved > 0 || r.stats.faces_out != r.stats.faces_in) {
-    loop.current = std::move(r.mesh);
-    mesh_changed(loop, w, order);
-  }
-  rec.seconds["fusion"] = seconds_since(t0);
-}
-
-// Fusion by Poisson of the current mesh with every patch so far → M̃_i.
-void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
-  const RefineConfig& config = loop.config;
-  const auto t0 = Clock::now();
-  loop.patches.push_back(w.patch);
-  loop.patch_cameras.push_back(w.camera);
-  FusionOptions fo = config.fusion.poisson;
-  fo.seed = view_seed(config.run.seed, order) ^ 0x5bd1e995ULL;
-  // One thread: Open3D's PoissonRecon with several threads sums in a scheduling-dependent order, so
-  // two runs of the same input differ in the last bits (found by the resume test) and a resumed
-  // run could not reproduce an uninterrupted one. One thread is reproducible, and on these busy
-  // 2-core machines also faster (FusionOptions::threads).
-  fo.threads = 1;
-  loop.current = fuse_patches(loop.current, loop.patch_cameras, loop.patches, fo);
-  mesh_changed(loop, w, order);
-  rec.seconds["fusion"] = seconds_since(t0);
 }
 
 // The view's folder, written atomically: the files for people, and the raw state a resume reads.

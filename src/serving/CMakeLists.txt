@@ -10,6 +10,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 # takes which tensors) is src/models/remote/.
 add_library(elevate3d_serving STATIC
   protocol.cpp
+  protocol_tensor.cpp
   client.cpp
   admission.cpp
   transport.cpp

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.hpp"
+#include "serving/protocol_detail.hpp"
 
 namespace e3d::oip {
 
@@ -18,6 +19,10 @@ static_assert(std::endian::native == std::endian::little,
               "the binary tensor extension assumes a little-endian host");
 
 namespace {
+
+using detail::float_to_half;
+using detail::half_to_float;
+using detail::visit_numeric;
 
 using nlohmann::json;
 
@@ -61,68 +66,6 @@ json json_values(const std::vector<unsigned char>& raw) {
     }
   }
   return arr;
-}
-
-// IEEE half → float (FP16 tensors; normal, subnormal, inf and NaN).
-float half_to_float(std::uint16_t h) {
-  const std::uint32_t sign = (h & 0x8000u) << 16;
-  const std::uint32_t exp = (h >> 10) & 0x1fu;
-  const std::uint32_t man = h & 0x3ffu;
-  float f;
-  if (exp == 0) {
-    f = std::ldexp(static_cast<float>(man), -24);
-    if (sign) f = -f;
-    return f;
-  }
-  const std::uint32_t bits =
-      exp == 31 ? sign | 0x7f800000u | (man << 13) : sign | ((exp + 112) << 23) | (man << 13);
-  std::memcpy(&f, &bits, 4);
-  return f;
-}
-
-std::uint16_t float_to_half(float f) {
-  // Round-to-nearest is not needed here: FP16 is only parsed from JSON for completeness.
-  std::uint32_t x;
-  std::memcpy(&x, &f, 4);
-  const std::uint16_t sign = static_cast<std::uint16_t>((x >> 16) & 0x8000u);
-  const int exp = static_cast<int>((x >> 23) & 0xffu) - 127 + 15;
-  const std::uint32_t man = x & 0x7fffffu;
-  if (exp <= 0) return sign;
-  if (exp >= 31) return static_cast<std::uint16_t>(sign | 0x7c00u);
-  return static_cast<std::uint16_t>(sign | (exp << 10) | (man >> 13));
-}
-
-// Calls f(T{}) with the C++ element type of a numeric datatype (FP16 as uint16_t bits).
-template <typename F>
-auto visit_numeric(DataType type, F&& f) {
-  switch (type) {
-    case DataType::fp32:
-      return f(float{});
-    case DataType::fp64:
-      return f(double{});
-    case DataType::fp16:
-      return f(std::uint16_t{});
-    case DataType::int8:
-      return f(std::int8_t{});
-    case DataType::int16:
-      return f(std::int16_t{});
-    case DataType::int32:
-      return f(std::int32_t{});
-    case DataType::int64:
-      return f(std::int64_t{});
-    case DataType::uint8:
-    case DataType::boolean:
-      return f(std::uint8_t{});
-    case DataType::uint16:
-      return f(std::uint16_t{});
-    case DataType::uint32:
-      return f(std::uint32_t{});
-    case DataType::uint64:
-      return f(std::uint64_t{});
-    case DataType::bytes:
-      break;
-  }
-  throw InputError("BYTES is not a numeric datatype");
 }
 
 json data_json(const Tensor& t) {
@@ -368,116 +311,6 @@ std::vector<TensorMetadata> parse_metadata_list(const json& j, const char* what)
 
 }  // namespace
 
-namespace {
-
-struct TypeInfo {
-  DataType type;
-  std::string_view name;
-  std::size_t size;
-};
-
-constexpr TypeInfo kTypes[] = {{DataType::fp32, "FP32", 4},     {DataType::fp64, "FP64", 8},
-                               {DataType::fp16, "FP16", 2},     {DataType::int8, "INT8", 1},
-                               {DataType::int16, "INT16", 2},   {DataType::int32, "INT32", 4},
-                               {DataType::int64, "INT64", 8},   {DataType::uint8, "UINT8", 1},
-                               {DataType::uint16, "UINT16", 2}, {DataType::uint32, "UINT32", 4},
-                               {DataType::uint64, "UINT64", 8}, {DataType::boolean, "BOOL", 1},
-                               {DataType::bytes, "BYTES", 0}};
-
-const TypeInfo& info(DataType type) {
-  for (const TypeInfo& t : kTypes) {
-    if (t.type == type) return t;
-  }
-  return kTypes[0];
-}
-
-}  // namespace
-
-std::string_view datatype_name(DataType type) { return info(type).name; }
-
-DataType parse_datatype(std::string_view name) {
-  std::string valid;
-  for (const TypeInfo& t : kTypes) {
-    if (t.name == name) return t.type;
-    valid += (valid.empty() ? "" : ", ") + std::string(t.name);
-  }
-  throw InputError("unsupported datatype '" + std::string(name).substr(0, 40) +
-                   "'; accepted: " + valid);
-}
-
-std::size_t datatype_size(DataType type) { return info(type).size; }
-
-std::size_t element_count(std::span<const std::int64_t> shape) {
-  std::size_t n = 1;
-  for (std::int64_t d : shape) {
-    if (d < 0) throw InputError("negative dimension in shape " + shape_text(shape));
-    const auto u = static_cast<std::size_t>(d);
-    if (u != 0 && n > std::numeric_limits<std::size_t>::max() / u / 8) {
-      throw InputError("shape " + shape_text(shape) + " is too large");
-    }
-    n *= u;
-  }
-  return n;
-}
-
-std::string shape_text(std::span<const std::int64_t> shape) {
-  std::string s = "[";
-  for (std::size_t i = 0; i < shape.size(); ++i) {
-    s += (i ? ", " : "") + std::to_string(shape[i]);
-  }
-  return s + "]";
-}
-
-Tensor fp32_tensor(std::string name, std::vector<std::int64_t> shape,
-                   std::span<const float> values) {
-  if (element_count(shape) != values.size()) {
-    throw InputError("tensor '" + name + "': " + std::to_string(values.size()) +
-                     " values for shape " + shape_text(shape));
-  }
-  Tensor t;
-  t.name = std::move(name);
-  t.datatype = DataType::fp32;
-  t.shape = std::move(shape);
-  t.raw.resize(values.size() * sizeof(float));
-  if (!values.empty()) std::memcpy(t.raw.data(), values.data(), t.raw.size());
-  return t;
-}
-
-Tensor bytes_tensor(std::string name, std::vector<std::string> values) {
-  Tensor t;
-  t.name = std::move(name);
-  t.datatype = DataType::bytes;
-  t.shape = {static_cast<std::int64_t>(values.size())};
-  t.strings = std::move(values);
-  return t;
-}
-
-std::vector<float> to_float(const Tensor& t) {
-  if (t.datatype == DataType::bytes) {
-    throw InputError("tensor '" + t.name + "' is BYTES, a numeric tensor was expected");
-  }
-  if (t.datatype == DataType::fp32) {
-    std::vector<float> out(t.raw.size() / sizeof(float));
-    if (!out.empty()) std::memcpy(out.data(), t.raw.data(), out.size() * sizeof(float));
-    return out;
-  }
-  const bool half = t.datatype == DataType::fp16;
-  return visit_numeric(t.datatype, [&]<typename T>(T) {
-    const std::size_t n = t.raw.size() / sizeof(T);
-    std::vector<float> out(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      T v;
-      std::memcpy(&v, t.raw.data() + i * sizeof(T), sizeof(T));
-      if constexpr (std::is_same_v<T, std::uint16_t>) {
-        out[i] = half ? half_to_float(v) : static_cast<float>(v);
-      } else {
-        out[i] = static_cast<float>(v);
-      }
-    }
-    return out;
-  });
-}
-
 WireMessage encode_request(const InferRequest& request, bool binary_inputs) {
   json j;
   if (!request.id.empty()) j["id"] = request.id;
@@ -648,14 +481,6 @@ ModelMetadata decode_metadata(std::string_view body) {
     }
   }
   return m;
-}
-
-bool shape_matches(std::span<const std::int64_t> declared, std::span<const std::int64_t> actual) {
-  if (declared.size() != actual.size()) return false;
-  for (std::size_t i = 0; i < declared.size(); ++i) {
-    if (declared[i] != -1 && declared[i] != actual[i]) return false;
-  }
-  return true;
 }
 
 std::string encode_error(std::string_view message) {

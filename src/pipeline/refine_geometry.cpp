@@ -1,0 +1,128 @@
+// The geometry stages of one view of the refinement loop (pipeline/refine.hpp): normals, BiNI and
+// the two fusions; refine.cpp sequences them.
+#include <spdlog/spdlog.h>
+
+#include "geometry/bini.hpp"
+#include "geometry/fusion.hpp"
+#include "geometry/l0_smoothing.hpp"
+#include "geometry/normal_blend.hpp"
+#include "geometry/reliability_filter.hpp"
+#include "geometry/unproject.hpp"
+#include "pipeline/refine_detail.hpp"
+
+namespace e3d::refine_detail {
+namespace {
+
+// kept = foreground ∧ ¬mask: the pixels that get λ2 (outside the refinement mask).
+Image kept_mask(const Image& mask, const Image& foreground) {
+  Image out(mask.height(), mask.width(), 1);
+  for (std::size_t i = 0; i < out.data().size(); ++i) {
+    out.data()[i] = foreground.data()[i] > 0.5f && mask.data()[i] <= 0.5f ? 1.0f : 0.0f;
+  }
+  return out;
+}
+
+// The current mesh changed (a fusion or a displacement): it becomes M̃_i, rendered anew.
+void mesh_changed(Loop& loop, ViewWork& w, int order) {
+  loop.checkpoint.geometry_changed = true;
+  loop.superseded_fusion = loop.checkpoint.last_fusion_order;
+  loop.checkpoint.last_fusion_order = order;
+  loop.renderer = std::make_shared<const MeshRenderer>(loop.current);
+  w.fused = true;
+}
+
+}  // namespace
+
+// Detail normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
+// patch, and for the displacement fusion the null blend (the same pipeline on the render's own
+// normals), whose difference with the target is what the view asks to change.
+void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
+  const RefineConfig& config = loop.config;
+  const GBuffer& g = w.g;
+  auto t0 = Clock::now();
+  w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
+  w.base_n = l0_smooth_normals(g.normal, g.foreground, config.geometry.l0);
+  const NormalBlendOptions& nb = config.geometry.blend;
+  w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
+  if (displacement_fusion(config)) {
+    w.null_blend = blend_normals(w.base_n, g.normal, &g.foreground, nb);
+    rec.seconds["normals"] = seconds_since(t0);
+    w.did_geometry = true;
+    return;
+  }
+  rec.seconds["normals"] = seconds_since(t0);
+
+  t0 = Clock::now();
+  BiniInput bi;
+  bi.normals = w.blend;
+  bi.mask = g.foreground;
+  BiniOptions bo = config.geometry.bini;
+  bo.pixel_size = pixel_size(w.camera);
+  bo.throw_on_max_iterations = false;
+  if (config.run.depth_prior) {
+    bi.prior_depth = g.depth;
+    bi.kept_mask = kept_mask(w.assessment.mask, g.foreground);
+  } else {
+    bo.lambda1 = 0.0;
+    bo.lambda2 = 0.0;
+  }
+  const BiniResult br = integrate_bini(bi, bo);
+  rec.bini_outer_iterations = br.outer_iterations;
+  rec.bini_converged = br.converged;
+  w.depth_out = br.depth;
+  w.filter = reliability_mask(br.w_u, br.w_v, g.foreground, config.geometry.filter);
+  w.patch = patch_mesh(w.depth_out, w.blend, w.filter, w.camera);
+  rec.patch_vertices = static_cast<std::int64_t>(w.patch.positions.size());
+  rec.seconds["bini"] = seconds_since(t0);
+  w.did_geometry = true;
+}
+
+// Fusion by residual displacement (geometry/displacement.hpp): only what the view asks changes;
+// a view whose target normals are the null blend's leaves the mesh bit-identical.
+void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
+  const auto t0 = Clock::now();
+  DisplacementView dv;
+  dv.render = w.g;
+  dv.target_normals = w.blend;
+  dv.null_normals = w.null_blend;
+  dv.refine_mask = w.assessment.mask;
+  dv.far_render = loop.renderer->render(opposite_camera(w.camera));
+  DisplacementResult r =
+      displace_view(loop.current, dv, loop.displacement, loop.config.fusion.displacement);
+  w.region = std::move(r.region);
+  w.delta_depth = std::move(r.delta_depth);
+  rec.vertices_moved = r.stats.vertices_moved;
+  rec.faces_cap_hit = r.stats.cap_hit;
+  if (r.stats.cap_hit && !loop.warned_face_cap) {
+    spdlog::warn(
+        "refine: view {} reached the mesh's face cap (fusion.max_faces = {}); later views "
+        "subdivide no further — raise it with --set fusion.max_faces=N for finer detail",
+        order + 1, loop.config.fusion.displacement.max_faces);
+    loop.warned_face_cap = true;
+  }
+  if (r.stats.vertices_moved > 0 || r.stats.faces_out != r.stats.faces_in) {
+    loop.current = std::move(r.mesh);
+    mesh_changed(loop, w, order);
+  }
+  rec.seconds["fusion"] = seconds_since(t0);
+}
+
+// Fusion by Poisson of the current mesh with every patch so far → M̃_i.
+void fuse(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
+  const RefineConfig& config = loop.config;
+  const auto t0 = Clock::now();
+  loop.patches.push_back(w.patch);
+  loop.patch_cameras.push_back(w.camera);
+  FusionOptions fo = config.fusion.poisson;
+  fo.seed = view_seed(config.run.seed, order) ^ 0x5bd1e995ULL;
+  // One thread: Open3D's PoissonRecon with several threads sums in a scheduling-dependent order, so
+  // two runs of the same input differ in the last bits (found by the resume test) and a resumed
+  // run could not reproduce an uninterrupted one. One thread is reproducible, and on these busy
+  // 2-core machines also faster (FusionOptions::threads).
+  fo.threads = 1;
+  loop.current = fuse_patches(loop.current, loop.patch_cameras, loop.patches, fo);
+  mesh_changed(loop, w, order);
+  rec.seconds["fusion"] = seconds_since(t0);
+}
+
+}  // namespace e3d::refine_detail

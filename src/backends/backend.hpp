@@ -51,6 +51,10 @@ struct ViewContext {
   // (enhance); the backends that need a view (reference) refuse without one (InputError).
   std::optional<Camera> camera;
   const GBuffer* render = nullptr;
+  // The current mesh's geometric (face) normals at that view (render/gbuffer.hpp
+  // face_normal_image), when the loop measures changes against them (the displacement fusion);
+  // the identity backend returns them, so that it asks for no change.
+  const Image* geometric_normals = nullptr;
 };
 
 // Everything any backend is built from; each reads its part.

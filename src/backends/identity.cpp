@@ -38,7 +38,7 @@ class IdentityBackend final : public Backend {
         view.render->normal.width() != rgb.width()) {
       throw InputError("identity backend: the refined image is not the size of the view's render");
     }
-    Image n = view.render->normal;
+    Image n = view.geometric_normals ? *view.geometric_normals : view.render->normal;
     // The render leaves the background 0; a predictor's background is unspecified, but a unit
     // normal there keeps every consumer's normalization well defined.
     const Image& fg = view.render->foreground;

@@ -401,6 +401,10 @@ bool run_view(Loop& loop) {
   w.context.reference = loop.reference;
   w.context.camera = w.camera;
   w.context.render = &w.g;
+  if (displacement_fusion(loop.config)) {
+    w.geometric_n = face_normal_image(w.g, loop.current);
+    w.context.geometric_normals = &w.geometric_n;
+  }
   try {
     t0 = Clock::now();
     refine_texture(loop, w, order);

@@ -86,6 +86,7 @@ struct ViewWork {
   Image render_rgb, refined_rgb, refined;
   Image pred, base_n, blend, null_blend, depth_out, filter;
   Image region, delta_depth;  // displacement fusion: φ and Δz
+  Image geometric_n;          // displacement fusion: the current mesh's face normals
   Mesh patch;
   bool did_geometry = false;
   bool fused = false;

@@ -45,7 +45,11 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const NormalBlendOptions& nb = config.geometry.blend;
   w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
   if (displacement_fusion(config)) {
-    w.null_blend = blend_normals(w.base_n, g.normal, &g.foreground, nb);
+    // The null is the surface the mesh has (its face normals), not its interpolated shading
+    // normals: a coarse mesh's shading bends across flat faces, and a residual against it would
+    // bend a flat face the other way (fuze) and never see the facets a smooth target removes
+    // (spot).
+    w.null_blend = blend_normals(w.base_n, w.geometric_n, &g.foreground, nb);
     rec.seconds["normals"] = seconds_since(t0);
     w.did_geometry = true;
     return;

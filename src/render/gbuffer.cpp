@@ -147,4 +147,20 @@ Image depth_to_gray(const GBuffer& gbuffer) {
   }
   return out;
 }
+Image face_normal_image(const GBuffer& g, const Mesh& mesh) {
+  Image out(g.normal.height(), g.normal.width(), 3, 0.0f);
+  const Eigen::Matrix3d r = view_rotation(g.camera);
+  const float* shading = g.normal.data().data();
+  float* o = out.data().data();
+  for (std::size_t i = 0; i < g.face_id.size(); ++i) {
+    const std::int32_t f = g.face_id[i];
+    if (f < 0) continue;
+    Eigen::Vector3d n = r * face_normal(mesh, static_cast<std::size_t>(f)).cast<double>();
+    const Eigen::Vector3d s(shading[3 * i], shading[3 * i + 1], shading[3 * i + 2]);
+    if (n.dot(s) < 0.0) n = -n;
+    for (int c = 0; c < 3; ++c) o[3 * i + c] = static_cast<float>(n[c]);
+  }
+  return out;
+}
+
 }  // namespace e3d

@@ -132,4 +132,10 @@ Image normal_to_color(const GBuffer& gbuffer);
 // foreground of one depth is all 0); the background is 1 (white).
 Image depth_to_gray(const GBuffer& gbuffer);
 
+// The geometric (face) normals of `mesh`, the mesh `g` was rendered from, at each covered pixel:
+// view space, unit, turned to the side seen (as the normal layer is); 0 on the background. The
+// normal layer interpolates vertex normals, which on a coarse mesh bend across flat faces; this
+// is the surface the mesh actually has.
+[[nodiscard]] Image face_normal_image(const GBuffer& g, const Mesh& mesh);
+
 }  // namespace e3d

@@ -339,6 +339,40 @@ TEST(Render, CubeFaceOnHasUnitDepthAndSquareArea) {
   EXPECT_EQ(fg, 80u * 80u);
 }
 
+// The face-normal layer of a smooth-shaded icosahedron: every covered pixel's normal, taken back to
+// world space, is its face's plane normal, so that the hit point lies at the inradius along it
+// (icosahedron: inradius / circumradius = 0.794654), while the interpolated shading normals bend
+// away from it across each face.
+TEST(Render, FaceNormalImageIsThePlaneOfEachFace) {
+  Mesh ico = make_icosphere(0, 0.5f);
+  compute_vertex_normals(ico);
+  const Camera cam = make_camera(30, 20, 96, 0.7);
+  const GBuffer g = render_gbuffer(ico, cam);
+  const Image n = face_normal_image(g, ico);
+  const Eigen::Matrix3d r = view_rotation(cam);
+  double worst_plane = 0.0, widest_bend = 0.0;
+  int covered = 0;
+  for (int y = 0; y < 96; ++y) {
+    for (int x = 0; x < 96; ++x) {
+      if (g.foreground.at(y, x) == 0.0f) {
+        EXPECT_EQ(vec3(n, y, x).norm(), 0.0);
+        continue;
+      }
+      ++covered;
+      const Eigen::Vector3d nv = vec3(n, y, x);
+      EXPECT_NEAR(nv.norm(), 1.0, 1e-6);
+      const Eigen::Vector3d nw = r.transpose() * nv;
+      const Eigen::Vector3d p = vec3(g.position, y, x);
+      worst_plane = std::max(worst_plane, std::abs(p.dot(nw) - 0.5 * 0.794654));
+      widest_bend =
+          std::max(widest_bend, std::acos(std::clamp(nv.dot(vec3(g.normal, y, x)), -1.0, 1.0)));
+    }
+  }
+  EXPECT_GT(covered, 1000);
+  EXPECT_LT(worst_plane, 1e-4);
+  EXPECT_GT(widest_bend * 180.0 / std::numbers::pi, 15.0);  // shading is not the face's plane
+}
+
 // ---------------------------------------------------------------------------------------------
 // Texture, colour, face ids.
 // ---------------------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 #pragma once
-// Runs the elevate3d binary (path in the E3D_CLI definition) as a user would, for the end-to-end
-// tests of tests/apps.
+// Runs the elevate3d binary (path in the E3D_CLI definition) as a user would, and other command
+// lines, for the end-to-end tests of tests/apps and tests/deploy.
 
 #include <sys/wait.h>
 
@@ -16,13 +16,11 @@ struct CliRun {
   std::string out;  // stdout and stderr together, or stdout alone
 };
 
-// Runs `elevate3d ARGS` through the shell; stderr is merged into `out` unless stdout_only, in
-// which case it is discarded (for machine-readable output such as `info --json`).
-inline CliRun run_cli(const std::string& args, bool stdout_only = false) {
-  const std::string cmd =
-      std::string(E3D_CLI) + " " + args + (stdout_only ? " 2>/dev/null" : " 2>&1");
+// Runs a shell command line as it is (its redirections included); `out` is what it writes to
+// stdout.
+inline CliRun run_command(const std::string& command) {
   CliRun r;
-  FILE* pipe = ::popen(cmd.c_str(), "r");
+  FILE* pipe = ::popen(command.c_str(), "r");
   if (pipe == nullptr) return r;
   std::array<char, 4096> buf{};
   std::size_t n = 0;
@@ -30,6 +28,15 @@ inline CliRun run_cli(const std::string& args, bool stdout_only = false) {
   const int status = ::pclose(pipe);
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+// Runs a shell command line with its stderr merged into `out`.
+inline CliRun run_shell(const std::string& command) { return run_command(command + " 2>&1"); }
+
+// Runs `elevate3d ARGS` through the shell; stderr is merged into `out` unless stdout_only, in
+// which case it is discarded (for machine-readable output such as `info --json`).
+inline CliRun run_cli(const std::string& args, bool stdout_only = false) {
+  return run_command(std::string(E3D_CLI) + " " + args + (stdout_only ? " 2>/dev/null" : " 2>&1"));
 }
 
 // Single-quotes a path for the shell.

@@ -17,6 +17,7 @@
 #include <yaml-cpp/yaml.h>
 #include <nlohmann/json.hpp>
 
+#include "../apps/run_cli.hpp"
 #include "../temp_dir.hpp"
 #include "pipeline/batch.hpp"
 
@@ -46,22 +47,8 @@ void write_text(const fs::path& p, const std::string& text, bool executable = fa
 
 std::string sh_quoted(const std::string& s) { return "'" + s + "'"; }
 
-struct ShellRun {
-  int code = -1;
-  std::string out;
-};
-
-ShellRun shell(const std::string& cmd) {
-  ShellRun r;
-  FILE* pipe = ::popen((cmd + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using e3d::testing_cli::CliRun;
+using e3d::testing_cli::run_shell;
 
 // Every document of a YAML file by its kind.
 std::map<std::string, YAML::Node> documents(const fs::path& file) {
@@ -129,7 +116,7 @@ TEST(DeployKubernetes, TheIndexedJobGivesBatchTheIndexAndCountItReads) {
   const std::string endpoint = "run.endpoint=http://" + service + ":" + std::to_string(port);
   EXPECT_NE(std::find(command.begin(), command.end(), endpoint), command.end()) << endpoint;
 
-  // ShellRun the pod's command for an index that does not hold the one object, as Kubernetes would
+  // Run the pod's command for an index that does not hold the one object, as Kubernetes would
   // start it: batch reads the index and the count and says so.
   const fs::path d = testing_fixture::fresh_dir("e3d_deploy", "k8s");
   const fs::path manifest = one_object_manifest(d / "in");
@@ -142,10 +129,10 @@ TEST(DeployKubernetes, TheIndexedJobGivesBatchTheIndexAndCountItReads) {
       ASSERT_EQ(paths.count(a), 1u) << a << " not mapped";
     }
   }
-  const ShellRun r =
-      shell("env -u SLURM_ARRAY_TASK_ID -u SLURM_ARRAY_TASK_COUNT JOB_COMPLETION_INDEX=" +
-            std::to_string(index) + " " + e3d::kShardCountEnv + "=" + env.at(e3d::kShardCountEnv) +
-            " " + local_command(command, paths));
+  const CliRun r =
+      run_shell("env -u SLURM_ARRAY_TASK_ID -u SLURM_ARRAY_TASK_COUNT JOB_COMPLETION_INDEX=" +
+                std::to_string(index) + " " + e3d::kShardCountEnv + "=" +
+                env.at(e3d::kShardCountEnv) + " " + local_command(command, paths));
   EXPECT_EQ(r.code, 0) << r.out;
   const std::string source = "JOB_COMPLETION_INDEX=" + std::to_string(index) + ", " +
                              e3d::kShardCountEnv + "=" + std::to_string(completions);
@@ -223,11 +210,11 @@ TEST(DeploySlurm, ArrayTasksAreTheShardsAndTheMergeDependsOnTheArray) {
   const int count = 3;
   for (int i = 0; i < count; ++i) {
     // As Slurm starts task i of --array=0-2.
-    const ShellRun r =
-        shell("env -u JOB_COMPLETION_INDEX " + path + "SLURM_ARRAY_TASK_ID=" + std::to_string(i) +
-              " SLURM_ARRAY_TASK_COUNT=" + std::to_string(count) + " bash " +
-              sh_quoted((kDeploy / "slurm" / "batch.sbatch").string()) + " " +
-              sh_quoted(manifest.string()) + " " + sh_quoted(out.string()) + kTiny);
+    const CliRun r = run_shell(
+        "env -u JOB_COMPLETION_INDEX " + path + "SLURM_ARRAY_TASK_ID=" + std::to_string(i) +
+        " SLURM_ARRAY_TASK_COUNT=" + std::to_string(count) + " bash " +
+        sh_quoted((kDeploy / "slurm" / "batch.sbatch").string()) + " " +
+        sh_quoted(manifest.string()) + " " + sh_quoted(out.string()) + kTiny);
     EXPECT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("SLURM_ARRAY_TASK_ID=" + std::to_string(i) +
                          ", SLURM_ARRAY_TASK_COUNT=" + std::to_string(count)),
@@ -237,18 +224,18 @@ TEST(DeploySlurm, ArrayTasksAreTheShardsAndTheMergeDependsOnTheArray) {
                            (std::to_string(i) + "-of-" + std::to_string(count) + ".json")));
   }
   EXPECT_TRUE(fs::exists(out / "assets" / "box" / "full" / "run" / "refined.glb"));
-  const ShellRun merge =
-      shell(path + "bash " + sh_quoted((kDeploy / "slurm" / "merge.sbatch").string()) + " " +
-            sh_quoted(out.string()));
+  const CliRun merge =
+      run_shell(path + "bash " + sh_quoted((kDeploy / "slurm" / "merge.sbatch").string()) + " " +
+                sh_quoted(out.string()));
   EXPECT_EQ(merge.code, 0) << merge.out;
   EXPECT_NE(read_text(out / "batch.md").find("| box | full |"), std::string::npos);
   EXPECT_TRUE(fs::exists(out / "report" / "index.html"));
 
   // submit.sh: an array of N tasks, then the merge after all of them (afterany: the tables list
   // what failed).
-  const ShellRun submit =
-      shell(path + "bash " + sh_quoted((kDeploy / "slurm" / "submit.sh").string()) + " 4 " +
-            sh_quoted(manifest.string()) + " " + sh_quoted(out.string()) + " --variants full");
+  const CliRun submit =
+      run_shell(path + "bash " + sh_quoted((kDeploy / "slurm" / "submit.sh").string()) + " 4 " +
+                sh_quoted(manifest.string()) + " " + sh_quoted(out.string()) + " --variants full");
   EXPECT_EQ(submit.code, 0) << submit.out;
   std::ifstream calls(d / "sbatch.calls");
   std::string first, second;

@@ -13,8 +13,8 @@
 //   render   MeshRenderer of the current mesh (BVH build included), the view and the far side
 //            (opposite_camera) for the thickness guard
 //   l0       l0_smooth_normals of the rendered normals (DESIGN.md's λ = 0.25, κ = 2)
-//   blend    null r0 = UDN(L0(n_r), n_r); target r = UDN(L0(n_r), n_HQ), n_HQ the HQ mesh's
-//            rendered normals at that camera (the "predicted" normals), n_r where HQ misses
+//   blend    null: the current mesh's face normals; target: n_HQ, the HQ mesh's rendered normals
+//            at that camera (the "predicted" normals), n_r where HQ misses
 //   displace displace_view with DisplacementOptions' defaults (but those given as arguments),
 //            refinement mask all ones
 // The displaced mesh is the next view's current mesh, with the state carried along. The first
@@ -144,9 +144,10 @@ int main(int argc, char** argv) {
         for (int k = 0; k < 3; ++k) predicted.data()[3 * i + k] = ref.normal.data()[3 * i + k];
       }
     }
-    view.null_normals = e3d::blend_normals(base, view.render.normal, &view.render.foreground);
-    view.target_normals =
-        identity ? view.null_normals : e3d::blend_normals(base, predicted, &view.render.foreground);
+    // As the loop does for a backend of surface normals (pipeline/refine_geometry.cpp): the
+    // prediction against the mesh's face normals. The L0 base is timed, as the loop computes it.
+    view.null_normals = e3d::face_normal_image(view.render, current);
+    view.target_normals = identity ? view.null_normals : predicted;
     view.refine_mask = e3d::Image(size, size, 1, 1.0f);
     const double t_blend = since(t0);
     const double err_before = median_depth_error(view.render, ref, ps);

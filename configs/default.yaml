@@ -80,6 +80,8 @@ fusion:
   min_cosine: 0.35  # float: displacement: a view changes pixels whose camera cosine is at least this (0.35)
   margin_pixels: 3  # int: displacement: the change region keeps this far from silhouettes and depth steps (3)
   feather_pixels: 4  # int: displacement: width of the feather across the change region's border (4)
+  free_boundary: true  # bool: displacement: the change region's border follows the normals, the input's vertices anchor (false: depth change 0 around the region)
+  anchor_weight: 10  # float: displacement: weight pinning the depth change to 0 at the input's vertices (10; 0: none)
   epsilon: 0.05  # float: displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)
   max_edge_pixels: 2  # float: displacement: subdivide until projected edges are at most this long (2)
   max_faces: 2000000  # int: displacement: cap of the refined mesh's faces (2M; the log says when it bites)

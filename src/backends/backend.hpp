@@ -76,6 +76,12 @@ struct BackendConfig {
   std::shared_ptr<const Mesh> reference_mesh;
 };
 
+// What predict_normals returns. kSurface: the normals of the surface the image shows (a learned
+// estimator such as Marigold, the reference and identity backends): "no change" is the current
+// mesh's own normals. kDetail: relief around the flat normal (0, 0, 1) to be added to the mesh's
+// surface (the built-in luminance relief): "no change" is (0, 0, 1).
+enum class NormalsKind { kSurface, kDetail };
+
 class Backend {
  public:
   virtual ~Backend() = default;
@@ -94,6 +100,8 @@ class Backend {
   // object). Background pixels are unspecified. Same throws.
   [[nodiscard]] virtual Image predict_normals(const Image& rgb, const Image& foreground,
                                               const ViewContext& view) const = 0;
+  // What the normals above describe (see NormalsKind).
+  [[nodiscard]] virtual NormalsKind normals_kind() const { return NormalsKind::kSurface; }
   // Whether the velocity model needs the depth-control image (Conditioning::depth).
   [[nodiscard]] virtual bool takes_depth_control() const { return false; }
 };

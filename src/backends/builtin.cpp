@@ -49,6 +49,8 @@ class BuiltinBackend final : public Backend {
                         const ViewContext& /*view*/) const override {
     return relief_.predict(rgb, foreground);
   }
+  // Luminance relief is detail around (0, 0, 1) (models/luminance_relief.hpp).
+  NormalsKind normals_kind() const override { return NormalsKind::kDetail; }
 
  private:
   std::string name_ = "builtin";

@@ -61,6 +61,11 @@ class RemoteBackend final : public Backend {
     return n->predict(rgb, foreground);
   }
 
+  // `elevate3d serve` serves the built-in luminance relief (detail normals); a Marigold-class
+  // worker returns the normals of the surface (models/remote/contract.hpp).
+  NormalsKind normals_kind() const override {
+    return builtin_ ? NormalsKind::kDetail : NormalsKind::kSurface;
+  }
   bool takes_depth_control() const override { return models_.takes_depth_control(); }
 
  private:

@@ -25,7 +25,12 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-constexpr char kMagic[8] = {'E', '3', 'D', 'D', 'I', 'S', 'P', '1'};
+constexpr char kMagic[8] = {'E', '3', 'D', 'D', 'I', 'S', 'P', '2'};
+// λ's floor with a free boundary: a part of R with no anchor would otherwise leave Δz's constant
+// undetermined (a singular system); this pulls it toward 0 without bending what the gradients say
+// (per pixel the pull is a thousandth of one gradient edge's; its length scale 1/√λ is ~30 px).
+constexpr double kFreeBoundaryLambda = 1e-3;
+constexpr char kMagicV1[8] = {'E', '3', 'D', 'D', 'I', 'S', 'P', '1'};
 
 bool layer_ok(const Image& im, int h, int w, int c) {
   return im.height() == h && im.width() == w && im.channels() == c;
@@ -74,9 +79,11 @@ void check_inputs(const Mesh& mesh, const DisplacementView& view, const Displace
   if (!(o.epsilon >= 0.0) || !(o.max_edge_pixels > 0.0) || o.max_faces < 1 ||
       o.max_subdivision_rounds < 0 || !(o.depth_tolerance_pixels >= 0.0) ||
       !(o.max_thickness_fraction >= 0.0 && o.max_thickness_fraction <= 1.0) ||
-      !(o.phong_shape >= 0.0 && o.phong_shape <= 1.0) || o.max_flip_halvings < 0) {
+      !(o.phong_shape >= 0.0 && o.phong_shape <= 1.0) || o.max_flip_halvings < 0 ||
+      !(o.anchor_weight >= 0.0 && std::isfinite(o.anchor_weight))) {
     throw InputError(
-        "displace_view: epsilon and depth_tolerance_pixels must be ≥ 0, max_edge_pixels > 0, "
+        "displace_view: epsilon, anchor_weight and depth_tolerance_pixels must be ≥ 0 (and "
+        "finite), max_edge_pixels > 0, "
         "max_faces ≥ 1, max_thickness_fraction and phong_shape in [0, 1], round and halving "
         "counts ≥ 0");
   }
@@ -208,6 +215,35 @@ struct VertexView {
   int pixel = -1;  // y·W + x of the pixel containing it when that pixel is in R and it is seen
 };
 
+// The anchors of the solve: anchor_weight at the pixel of each input position (index below
+// `input_positions`) that lies in R and that the render sees there (its depth within one pixel
+// plus the render's slope of the rendered depth, as for moving vertices below); 0 elsewhere.
+Image anchor_image(const Mesh& mesh, std::size_t input_positions, const GBuffer& render,
+                   const Image& region, const DisplacementOptions& options) {
+  const Camera& camera = render.camera;
+  const int h = camera.height;
+  const int w = camera.width;
+  const double ps = pixel_size(camera);
+  Image out(h, w, 1, 0.0f);
+  if (!(options.anchor_weight > 0.0)) return out;
+  const Eigen::Matrix3d rot = view_rotation(camera);
+  const Eigen::Vector3d centre = camera_position(camera);
+  const std::size_t n = std::min(input_positions, mesh.positions.size());
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d q = rot * (mesh.positions[i].cast<double>() - centre);
+    const int ix = static_cast<int>(std::floor(0.5 * w + q.x() / ps));
+    const int iy = static_cast<int>(std::floor(0.5 * h - q.y() / ps));
+    if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.at(iy, ix) > 0.5f)) continue;
+    const float* nr = render.normal.pixel(iy, ix);
+    const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
+                         std::max(double{nr[2]}, options.min_normal_z);
+    const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
+    if (!(std::abs(-q.z() - render.depth.at(iy, ix)) <= tolerance)) continue;
+    out.at(iy, ix) = static_cast<float>(options.anchor_weight);
+  }
+  return out;
+}
+
 }  // namespace
 
 Camera opposite_camera(const Camera& camera) {
@@ -218,14 +254,18 @@ Camera opposite_camera(const Camera& camera) {
 }
 
 std::vector<std::uint8_t> serialize_state(const DisplacementState& state) {
-  std::vector<std::uint8_t> out(sizeof(kMagic) + 8 + 4 * state.cosine.size());
+  constexpr std::size_t kHeader = sizeof(kMagic) + 16;
+  std::vector<std::uint8_t> out(kHeader + 4 * state.cosine.size());
   std::memcpy(out.data(), kMagic, sizeof(kMagic));
   const std::uint64_t n = state.cosine.size();
-  for (int b = 0; b < 8; ++b) out[sizeof(kMagic) + b] = static_cast<std::uint8_t>(n >> (8 * b));
+  for (int b = 0; b < 8; ++b) {
+    out[sizeof(kMagic) + b] = static_cast<std::uint8_t>(n >> (8 * b));
+    out[sizeof(kMagic) + 8 + b] = static_cast<std::uint8_t>(state.input_positions >> (8 * b));
+  }
   for (std::size_t i = 0; i < state.cosine.size(); ++i) {
     const auto bits = std::bit_cast<std::uint32_t>(state.cosine[i]);
     for (int b = 0; b < 4; ++b) {
-      out[sizeof(kMagic) + 8 + 4 * i + static_cast<std::size_t>(b)] =
+      out[kHeader + 4 * i + static_cast<std::size_t>(b)] =
           static_cast<std::uint8_t>(bits >> (8 * b));
     }
   }
@@ -233,26 +273,40 @@ std::vector<std::uint8_t> serialize_state(const DisplacementState& state) {
 }
 
 DisplacementState deserialize_state(std::span<const std::uint8_t> bytes) {
-  if (bytes.size() < sizeof(kMagic) + 8 || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+  const bool v2 =
+      bytes.size() >= sizeof(kMagic) && std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) == 0;
+  const bool v1 =
+      bytes.size() >= sizeof(kMagic) && std::memcmp(bytes.data(), kMagicV1, sizeof(kMagicV1)) == 0;
+  const std::size_t header = sizeof(kMagic) + (v2 ? 16 : 8);
+  if ((!v1 && !v2) || bytes.size() < header) {
     throw InputError(
-        "displacement state: not a state record (the magic \"E3DDISP1\" is missing); the file "
-        "was not written by serialize_state");
+        "displacement state: not a state record (the magic \"E3DDISP2\" is missing or the "
+        "header is cut short); the file was not written by serialize_state");
   }
-  std::uint64_t n = 0;
-  for (int b = 0; b < 8; ++b) n |= std::uint64_t{bytes[sizeof(kMagic) + b]} << (8 * b);
-  const std::size_t payload = bytes.size() - sizeof(kMagic) - 8;
+  const auto u64_at = [&](std::size_t at) {
+    std::uint64_t v = 0;
+    for (int b = 0; b < 8; ++b)
+      v |= std::uint64_t{bytes[at + static_cast<std::size_t>(b)]} << (8 * b);
+    return v;
+  };
+  const std::uint64_t n = u64_at(sizeof(kMagic));
+  DisplacementState state;
+  state.input_positions = v2 ? u64_at(sizeof(kMagic) + 8) : 0;
+  const std::size_t payload = bytes.size() - header;
   if (n > payload / 4 || payload != 4 * n) {
     throw InputError("displacement state: the record holds " + std::to_string(payload) +
                      " bytes of data for " + std::to_string(n) +
                      " entries (truncated or trailing bytes)");
   }
-  DisplacementState state;
+  if (state.input_positions > n) {
+    throw InputError("displacement state: " + std::to_string(state.input_positions) +
+                     " input positions for " + std::to_string(n) + " entries");
+  }
   state.cosine.resize(static_cast<std::size_t>(n));
   for (std::size_t i = 0; i < state.cosine.size(); ++i) {
     std::uint32_t bits = 0;
     for (int b = 0; b < 4; ++b) {
-      bits |= std::uint32_t{bytes[sizeof(kMagic) + 8 + 4 * i + static_cast<std::size_t>(b)]}
-              << (8 * b);
+      bits |= std::uint32_t{bytes[header + 4 * i + static_cast<std::size_t>(b)]} << (8 * b);
     }
     state.cosine[i] = std::bit_cast<float>(bits);
   }
@@ -305,7 +359,14 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
   so.cg_tolerance = options.cg_tolerance;
   so.max_cg_iterations = options.max_cg_iterations;
   so.threads = options.threads;
-  const ResidualSolveResult solved = integrate_residual(g, region.mask, so);
+  so.free_boundary = options.free_boundary;
+  if (so.free_boundary) so.lambda = std::max(so.lambda, kFreeBoundaryLambda);
+  const std::size_t input_positions = state.cosine.empty()
+                                          ? mesh.positions.size()
+                                          : static_cast<std::size_t>(state.input_positions);
+  const Image anchors = anchor_image(mesh, input_positions, render, region.mask, options);
+  const ResidualSolveResult solved =
+      integrate_residual(g, region.mask, so, options.anchor_weight > 0.0 ? &anchors : nullptr);
   st.cg_iterations = solved.cg_iterations;
   st.cg_relative_residual = solved.relative_residual;
   // φ·Δz in pixels (what vertices sample), the active pixels, and the faces they hit.
@@ -519,7 +580,11 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
 
   st.faces_out = static_cast<std::int64_t>(m.faces.size());
   st.vertices_out = static_cast<std::int64_t>(m.positions.size());
-  if (st.vertices_moved > 0 || !state.cosine.empty()) state.cosine = std::move(settled);
+  // A mesh that changed (moved or only subdivided) takes its state along, with the input's count.
+  if (st.vertices_moved > 0 || st.faces_out != st.faces_in || !state.cosine.empty()) {
+    state.cosine = std::move(settled);
+    state.input_positions = input_positions;
+  }
   result.mesh = std::move(m);
   return finish();
 }

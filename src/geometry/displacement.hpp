@@ -71,6 +71,17 @@ struct DisplacementOptions {
   double min_normal_z = 0.05;  // clamp of n_z in every slope n_x / n_z
   // Solve (ResidualSolveOptions): BiNI's λ toward 0 (pixel units), CG tolerance and cap.
   double lambda = 0.0;
+  // R's boundary is free and the input's own vertices anchor Δz (weight anchor_weight at the pixel
+  // of each one the view sees in R): the input is taken to pass through its vertices, and what a
+  // view changes is the surface between them. A coarse mesh's faces lie inside the surface they
+  // approximate (decimation, marching cubes), so Δz at R's border is not 0 there, and a fixed
+  // boundary (Δz = 0 around R, free_boundary false) gives only the variation of the sag, never its
+  // mean (normals alone cannot say it). On a degraded spot asked for the original's normals the
+  // mean depth error on R after one 512² view fell from 0.00163 (fixed) to 0.00123 (free,
+  // anchored) against 0.00248 before (bench/RESULTS.md). anchor_weight 0: no anchors (λ, at least
+  // kFreeBoundaryLambda, then holds the free solve's constant).
+  bool free_boundary = true;
+  double anchor_weight = 10.0;
   double cg_tolerance = 1e-4;
   int max_cg_iterations = 2000;
   // Resolution: faces are refined where |g| (pixel slope) or |Δz| (pixels) exceeds epsilon, until
@@ -100,11 +111,12 @@ struct DisplacementView {
   // barycentrics, view normals n_r, depth, foreground, cosine; DESIGN.md section 2). Its camera
   // is the view's camera.
   GBuffer render;
-  // H×W×3 view-space target normals r = UDN(L0(n_r), n_pred) (geometry/normal_blend.hpp,
-  // l0_smoothing.hpp) on the foreground.
+  // H×W×3 view-space target normals on the foreground: in the loop the predicted normals.
   Image target_normals;
-  // H×W×3 view-space null normals r0 = UDN(L0(n_r), n_r): the same pipeline on the render's own
-  // normals. target == null (bitwise) means "no change".
+  // H×W×3 view-space null normals: what the target is when the view asks for no change (in the
+  // loop the mesh's face normals for a backend that predicts surface normals, the flat (0, 0, 1)
+  // for one that predicts detail; pipeline/refine_geometry.cpp). target == null (bitwise) means
+  // "no change".
   Image null_normals;
   // H×W×1 refinement mask of the planner, > 0.5 = refine.
   Image refine_mask;
@@ -121,13 +133,18 @@ struct DisplacementView {
 struct DisplacementState {
   // Camera cosine of the most frontal view that has moved the position; 0 when none has.
   std::vector<float> cosine;
+  // Positions [0, input_positions) are the loop's input vertices, the anchors (subdivision appends
+  // its midpoints after them). With an empty state the mesh passed is the input: all its positions.
+  std::uint64_t input_positions = 0;
 
   friend bool operator==(const DisplacementState&, const DisplacementState&) = default;
 };
 
-// Byte-exact round trip for the run directory: "E3DDISP1", the count as uint64 little-endian,
-// then the floats' IEEE bits little-endian. deserialize throws InputError for bytes that are not
-// such a record (wrong magic, truncated, trailing bytes), naming what was wrong.
+// Byte-exact round trip for the run directory: "E3DDISP2", the count and input_positions as
+// uint64 little-endian, then the floats' IEEE bits little-endian. deserialize also reads the
+// earlier "E3DDISP1" (no input_positions: such a run's later views have no anchors) and throws
+// InputError for bytes that are not such a record (wrong magic, truncated, trailing bytes, more
+// input positions than entries), naming what was wrong.
 [[nodiscard]] std::vector<std::uint8_t> serialize_state(const DisplacementState& state);
 [[nodiscard]] DisplacementState deserialize_state(std::span<const std::uint8_t> bytes);
 

@@ -84,8 +84,9 @@ class Multigrid {
   // The fine grid: `active` (h0·w0 cells with a ring of inactive cells on every side), Dirichlet
   // zero on inactive cells, diagonal c = 4 + λ on active ones.
   // `active` points at cell 0 of h0·w0 cells with w0 + 1 readable cells before and after.
-  Multigrid(const std::uint8_t* active, int h0, int w0, double lambda, int nt)
-      : active_(active), h0_(h0), w0_(w0), c_(4.0 + lambda), nt_(nt) {
+  Multigrid(const std::uint8_t* active, const double* diag, const double* ground, int h0, int w0,
+            int nt)
+      : active_(active), diag_(diag), h0_(h0), w0_(w0), nt_(nt) {
     int h = (h0 + 1) / 2;
     int w = (w0 + 1) / 2;
     while (true) {
@@ -94,7 +95,7 @@ class Multigrid {
       h = (h + 1) / 2;
       w = (w + 1) / 2;
     }
-    build_level1(lambda);
+    build_level1(ground);
     for (std::size_t k = 1; k < levels_.size(); ++k) build_coarse(levels_[k - 1], levels_[k]);
     for (Level& l : levels_) finish(l);
     factor_coarsest();
@@ -104,11 +105,11 @@ class Multigrid {
   // r · z. Pre-smoothing from zero, restriction of its residual, coarse correction, post-smoothing.
   double precondition(const double* r, double* z, double* work) {
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(h0_) * w0_;
-    const double s = kOmega / c_;
     const std::uint8_t* m = active_;
+    const double* d = diag_;
     double* x = work;
 #pragma omp parallel for schedule(static) num_threads(nt_) if (n >= kParallelMin)
-    for (std::ptrdiff_t i = 0; i < n; ++i) x[i] = m[i] ? s * r[i] : 0.0;
+    for (std::ptrdiff_t i = 0; i < n; ++i) x[i] = m[i] ? kOmega / d[i] * r[i] : 0.0;
     Level& l1 = levels_[0];
     double* b1 = Level::at(l1.b, l1.pad);
     const int w1 = l1.w;
@@ -142,7 +143,7 @@ class Multigrid {
     return block_sum(n, nt_, [&](std::ptrdiff_t b, std::ptrdiff_t e) {
       double acc = 0.0;
       for (std::ptrdiff_t i = b; i < e; ++i) {
-        const double zi = m[i] ? x[i] + s * (r[i] - apply_at(x, i)) : 0.0;
+        const double zi = m[i] ? x[i] + kOmega / d[i] * (r[i] - apply_at(x, i)) : 0.0;
         z[i] = zi;
         acc += r[i] * zi;
       }
@@ -152,13 +153,14 @@ class Multigrid {
 
   // (A p)_i on the fine grid; p is zero on inactive cells.
   [[nodiscard]] double apply_at(const double* p, std::ptrdiff_t i) const {
-    return c_ * p[i] - (p[i - 1] + p[i + 1] + p[i - w0_] + p[i + w0_]);
+    return diag_[i] * p[i] - (p[i - 1] + p[i + 1] + p[i - w0_] + p[i + w0_]);
   }
 
  private:
   // Level 1 from the fine grid: a coarse edge weight sums the fine active–active edges leaving
-  // the 2×2 aggregate to the right (down); ground sums λ plus the Dirichlet edges of its cells.
-  void build_level1(double lambda) {
+  // the 2×2 aggregate to the right (down); ground sums the fine cells' ground (their prior weight,
+  // plus their Dirichlet edges with the fixed boundary).
+  void build_level1(const double* fine_ground) {
     Level& l = levels_[0];
     const std::uint8_t* m = active_;
     double* wr = Level::at(l.wr, l.pad);
@@ -169,9 +171,7 @@ class Multigrid {
         const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(y) * w0_ + x;
         if (!m[i]) continue;
         const std::ptrdiff_t c = static_cast<std::ptrdiff_t>(y / 2) * l.w + x / 2;
-        // The ring of inactive cells around the box keeps every neighbour index in range.
-        const int links = m[i - 1] + m[i + 1] + m[i - w0_] + m[i + w0_];
-        g[c] += lambda + (4 - links);
+        g[c] += fine_ground[i];
         if (x % 2 == 1 && m[i + 1]) wr[c] += 1.0;
         if (y % 2 == 1 && m[i + w0_]) wd[c] += 1.0;
       }
@@ -338,9 +338,9 @@ class Multigrid {
   }
 
   const std::uint8_t* active_;
+  const double* diag_;
   int h0_;
   int w0_;
-  double c_;
   int nt_;
   std::vector<Level> levels_;
   std::vector<std::ptrdiff_t> coarse_cells_;
@@ -393,12 +393,16 @@ ResidualGradients residual_gradients(const Image& target_normals, const Image& n
 }
 
 ResidualSolveResult integrate_residual(const ResidualGradients& g, const Image& region,
-                                       const ResidualSolveOptions& options) {
+                                       const ResidualSolveOptions& options,
+                                       const Image* anchor_weight) {
   const int h = region.height();
   const int w = region.width();
   if (region.empty() || region.channels() != 1 || !single_channel_of(g.u, h, w) ||
       !single_channel_of(g.v, h, w)) {
     throw InputError("integrate_residual: g.u, g.v and the region must be H×W×1 of one size");
+  }
+  if (anchor_weight != nullptr && !single_channel_of(*anchor_weight, h, w)) {
+    throw InputError("integrate_residual: the anchor weights must be H×W×1 of the region's size");
   }
   if (!std::isfinite(options.lambda) || options.lambda < 0.0 ||
       !(options.cg_tolerance > 0.0 && std::isfinite(options.cg_tolerance)) ||
@@ -457,12 +461,16 @@ ResidualSolveResult integrate_residual(const ResidualGradients& g, const Image& 
     for (int xx = 0; xx < bw; ++xx) {
       const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(yy) * bw + xx;
       const auto ui = static_cast<std::size_t>(i);
-      if (xx + 1 < bw && (active[i] || active[i + 1])) {
+      // A free boundary keeps only the edges inside R; a fixed one also those to Δz = 0 outside.
+      const auto edge = [&](std::ptrdiff_t j) {
+        return options.free_boundary ? active[i] && active[j] : active[i] || active[j];
+      };
+      if (xx + 1 < bw && edge(i + 1)) {
         const double t = 0.5 * (gu[ui] + gu[ui + 1]);
         bd[i] -= t;
         bd[i + 1] += t;
       }
-      if (yy + 1 < bh && (active[i] || active[i + bw])) {
+      if (yy + 1 < bh && edge(i + bw)) {
         const double t = 0.5 * (gv[ui] + gv[ui + static_cast<std::size_t>(bw)]);
         bd[i] -= t;
         bd[i + bw] += t;
@@ -482,8 +490,30 @@ ResidualSolveResult integrate_residual(const ResidualGradients& g, const Image& 
   if (!std::isfinite(bb)) throw SolverError("integrate_residual: non-finite right-hand side");
   if (bb == 0.0) return result;  // Δz = 0 exactly: "no change" is bit-exact
 
+  // The operator's diagonal per cell: its edges (all four with the fixed boundary, those inside R
+  // with the free one), λ and its anchor weight; the ground is what of it is not an edge inside R.
+  std::vector<double> diag(static_cast<std::size_t>(n), 0.0), ground(static_cast<std::size_t>(n));
+  for (int yy = 1; yy + 1 < bh; ++yy) {
+    for (int xx = 1; xx + 1 < bw; ++xx) {
+      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(yy) * bw + xx;
+      if (!active[i]) continue;
+      const int links = active[i - 1] + active[i + 1] + active[i - bw] + active[i + bw];
+      double a = options.lambda;
+      if (anchor_weight != nullptr) {
+        const double v = anchor_weight->at(y0 - 1 + yy, x0 - 1 + xx);
+        if (!(v >= 0.0) || !std::isfinite(v)) {
+          throw InputError("integrate_residual: anchor weights must be finite and ≥ 0");
+        }
+        a += v;
+      }
+      const double gi = a + (options.free_boundary ? 0.0 : 4.0 - links);
+      ground[static_cast<std::size_t>(i)] = gi;
+      diag[static_cast<std::size_t>(i)] = links + gi;
+    }
+  }
+
   // PCG from x = 0.
-  Multigrid mg(active, bh, bw, options.lambda, nt);
+  Multigrid mg(active, diag.data(), ground.data(), bh, bw, nt);
   Padded p(n, pad), work(n, pad);
   std::vector<double> x(static_cast<std::size_t>(n), 0.0), r(bd, bd + n),
       q(static_cast<std::size_t>(n)), z(static_cast<std::size_t>(n));

@@ -51,6 +51,10 @@ struct ResidualSolveOptions {
   double cg_tolerance = 1e-4;  // relative residual ‖b − A Δz‖ / ‖b‖ that stops CG
   int max_cg_iterations = 2000;
   int threads = 0;  // OpenMP threads (0: omp_get_max_threads()); the result does not depend on it
+  // The boundary of R: fixed (Δz = 0 on the pixels around R, the edges to them kept) or free
+  // (only the edges inside R; Δz at R's border follows the gradients, and λ or the anchors fix
+  // the constant the gradients leave open).
+  bool free_boundary = false;
 };
 
 struct ResidualSolveResult {
@@ -80,6 +84,7 @@ struct ResidualSolveResult {
 // An empty region returns Δz = 0 with 0 unknowns.
 [[nodiscard]] ResidualSolveResult integrate_residual(const ResidualGradients& g,
                                                      const Image& region,
-                                                     const ResidualSolveOptions& options = {});
+                                                     const ResidualSolveOptions& options = {},
+                                                     const Image* anchor_weight = nullptr);
 
 }  // namespace e3d

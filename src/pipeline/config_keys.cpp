@@ -429,6 +429,15 @@ std::vector<Entry> make_entries() {
       "fusion.feather_pixels",
       [](Config & c) -> auto& { return c.fusion.displacement.feather_pixels; }, 0, 256,
       "displacement: width of the feather across the change region's border (4)"));
+  t.push_back(bool_entry(
+      "fusion.free_boundary",
+      [](Config & c) -> auto& { return c.fusion.displacement.free_boundary; },
+      "displacement: the change region's border follows the normals, the input's vertices anchor "
+      "(false: depth change 0 around the region)"));
+  t.push_back(float_entry(
+      "fusion.anchor_weight",
+      [](Config & c) -> auto& { return c.fusion.displacement.anchor_weight; }, 0.0, 1e6,
+      "displacement: weight pinning the depth change to 0 at the input's vertices (10; 0: none)"));
   t.push_back(float_entry(
       "fusion.epsilon", [](Config & c) -> auto& { return c.fusion.displacement.epsilon; }, 0.0, 1e3,
       "displacement: residual slope or depth (pixels) above which faces are subdivided (0.05)"));

@@ -84,7 +84,7 @@ struct ViewWork {
   ViewAssessment assessment;
   Camera camera;
   Image render_rgb, refined_rgb, refined;
-  Image pred, base_n, blend, null_blend, depth_out, filter;
+  Image pred, base_n, blend, depth_out, filter;
   Image region, delta_depth;  // displacement fusion: φ and Δz
   Image geometric_n;          // displacement fusion: the current mesh's face normals
   Mesh patch;
@@ -95,8 +95,8 @@ struct ViewWork {
   ViewContext context;         // what the backend is told about the view
 };
 
-// Detail normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
-// patch, and for the displacement fusion the null blend (refine_geometry.cpp).
+// Predicted normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
+// patch (refine_geometry.cpp).
 void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec);
 // Fusion by residual displacement: only what the view asks changes.
 void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order);

@@ -33,9 +33,9 @@ void mesh_changed(Loop& loop, ViewWork& w, int order) {
 
 }  // namespace
 
-// Detail normals → L0 base → blend; then, for the Poisson fusion, regularized BiNI → filter →
-// patch, and for the displacement fusion the null blend (the same pipeline on the render's own
-// normals), whose difference with the target is what the view asks to change.
+// Predicted normals → L0 base → blend (the run directory shows both); then, for the Poisson fusion,
+// regularized BiNI on the blend → filter → patch. The displacement fusion reads the prediction
+// itself (displace below).
 void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const RefineConfig& config = loop.config;
   const GBuffer& g = w.g;
@@ -45,11 +45,6 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const NormalBlendOptions& nb = config.geometry.blend;
   w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
   if (displacement_fusion(config)) {
-    // The null is the surface the mesh has (its face normals), not its interpolated shading
-    // normals: a coarse mesh's shading bends across flat faces, and a residual against it would
-    // bend a flat face the other way (fuze) and never see the facets a smooth target removes
-    // (spot).
-    w.null_blend = blend_normals(w.base_n, w.geometric_n, &g.foreground, nb);
     rec.seconds["normals"] = seconds_since(t0);
     w.did_geometry = true;
     return;
@@ -82,17 +77,40 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
 }
 
 // Fusion by residual displacement (geometry/displacement.hpp): only what the view asks changes;
-// a view whose target normals are the null blend's leaves the mesh bit-identical.
+// a view whose predicted normals are the null's leaves the mesh bit-identical.
 void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   const auto t0 = Clock::now();
   DisplacementView dv;
   dv.render = w.g;
-  dv.target_normals = w.blend;
-  dv.null_normals = w.null_blend;
+  // The residual is the prediction's slope against what "no change" is for this backend: for
+  // surface normals the mesh's own surface (its face normals, not its interpolated shading: a
+  // coarse mesh's shading bends across flat faces, and a residual against it would bend a flat
+  // face the other way and never see the facets a smooth target removes), for detail normals the
+  // flat normal. Not the UDN blends of both (DESIGN.md section 6 writes g = ∇(r) − ∇(r₀)): UDN adds
+  // the prediction's n_xy, not its slope n_xy / n_z, so against the mesh's normals it took a
+  // fraction cos² of the tilt's change (a quarter at 60°), and a detail map blended against the
+  // mesh's own normals asked to flatten the mesh toward the camera. On a degraded spot at 512 px,
+  // reference-geometry closed 48% / 36% of the Chamfer / normal-angle gap with the blends and
+  // 54% / 49% with this (bench/RESULTS.md).
+  DisplacementOptions options = loop.config.fusion.displacement;
+  if (loop.backend->normals_kind() == NormalsKind::kDetail) {
+    // Detail normals keep the earlier residual for now: the UDN blend against the blend of the
+    // mesh's face normals, Δz = 0 around R, no anchors. Their own null, the flat normal, raised the
+    // built-in full refine's PSNR on spot at 256 px from 17.18 to 20.37 dB and its Chamfer from
+    // 28× the LQ's to 1.05×, but made the 90° view of Refine.RefinedIsSharperThanTheDegradedInput
+    // rougher than the degraded input (RAPSD gap 2.02 against 1.32): issue 16 stays open on it.
+    dv.target_normals = w.blend;
+    dv.null_normals =
+        blend_normals(w.base_n, w.geometric_n, &w.g.foreground, loop.config.geometry.blend);
+    options.free_boundary = false;
+    options.anchor_weight = 0.0;
+  } else {
+    dv.target_normals = w.pred;
+    dv.null_normals = w.geometric_n;
+  }
   dv.refine_mask = w.assessment.mask;
   dv.far_render = loop.renderer->render(opposite_camera(w.camera));
-  DisplacementResult r =
-      displace_view(loop.current, dv, loop.displacement, loop.config.fusion.displacement);
+  DisplacementResult r = displace_view(loop.current, dv, loop.displacement, options);
   w.region = std::move(r.region);
   w.delta_depth = std::move(r.delta_depth);
   rec.vertices_moved = r.stats.vertices_moved;

@@ -53,9 +53,18 @@ void expect_identical(const Mesh& a, const Mesh& b) {
   EXPECT_EQ(a.materials.size(), b.materials.size());
 }
 
-// A plane seen frontally whose models ask for a Gaussian bump 8 px high toward the camera: the
-// displaced vertices lie on the bump (within a quarter pixel), the mesh is refined around it
-// only, and the recomputed normals show it.
+// Options of the solve with Δz = 0 around R and no anchors: the depth change is what the
+// gradients say relative to R's border, whatever the input's vertices.
+DisplacementOptions fixed_boundary() {
+  DisplacementOptions o;
+  o.free_boundary = false;
+  o.anchor_weight = 0.0;
+  return o;
+}
+
+// A plane seen frontally whose models ask for a Gaussian bump 8 px high toward the camera, solved
+// with a fixed boundary: the displaced vertices lie on the bump (within a quarter pixel), the mesh
+// is refined around it only, and the recomputed normals show it.
 TEST(Displacement, PlaneBumpMatchesHeight) {
   const Camera cam = make_camera(0, 0, 128, 0.5);
   const double ps = pixel_size(cam);
@@ -63,7 +72,7 @@ TEST(Displacement, PlaneBumpMatchesHeight) {
   const auto bump = test::gaussian(64, 64, -8.0, 9.0);
   const DisplacementView view = view_of(plane, cam, bump);
   DisplacementState state;
-  const DisplacementResult r = displace_view(plane, view, state);
+  const DisplacementResult r = displace_view(plane, view, state, fixed_boundary());
   const DisplacementStats& s = r.stats;
   EXPECT_GT(s.region_pixels, 8000);
   EXPECT_GT(s.vertices_moved, 500);
@@ -97,6 +106,37 @@ TEST(Displacement, PlaneBumpMatchesHeight) {
   EXPECT_EQ(r.region.at(2, 2), 0.0f);
   EXPECT_NEAR(r.delta_depth.at(64, 64), -8.0 * ps, 0.2 * ps);
   EXPECT_EQ(state.cosine.size(), r.mesh.positions.size());
+  EXPECT_EQ(state.input_positions, plane.positions.size());
+}
+
+// The default solve takes the input to pass through its vertices: asked for the same bump, the
+// plane's own vertices move less than half as far as the fixed-boundary solve moves them (the
+// anchors hold them; the bump is 8 px), while the midpoints between them still rise.
+TEST(Displacement, AnchoredSolveKeepsTheInputsVertices) {
+  const Camera cam = make_camera(0, 0, 128, 0.5);
+  const double ps = pixel_size(cam);
+  const Mesh plane = test::view_grid(cam, 0.4, 8, 1.5);
+  const DisplacementView view = view_of(plane, cam, test::gaussian(64, 64, -8.0, 9.0));
+  const auto input_moved = [&](const Mesh& m) {
+    double most = 0.0;
+    for (std::size_t i = 0; i < plane.positions.size(); ++i) {
+      most = std::max(most, std::abs(view_depth(cam, m.positions[i]) - 1.5));
+    }
+    return most;
+  };
+  DisplacementState fixed_state;
+  const double fixed = input_moved(displace_view(plane, view, fixed_state, fixed_boundary()).mesh);
+  DisplacementState state;
+  const DisplacementResult r = displace_view(plane, view, state);
+  double risen = 0.0;
+  for (std::size_t i = plane.positions.size(); i < r.mesh.positions.size(); ++i) {
+    risen = std::max(risen, 1.5 - view_depth(cam, r.mesh.positions[i]));
+  }
+  EXPECT_GT(fixed, 5.0 * ps) << "a grid vertex lies near the bump's top";
+  EXPECT_LT(input_moved(r.mesh), 0.5 * fixed)
+      << input_moved(r.mesh) / ps << " px against " << fixed / ps << " px";
+  EXPECT_GT(risen, 2.0 * ps) << risen / ps << " px";
+  EXPECT_EQ(state.input_positions, plane.positions.size());
 }
 
 // Identity through the real normal pipeline: r0 = UDN(L0(n_r), n_r) as both target and null.
@@ -339,10 +379,22 @@ TEST(Displacement, LessFrontalViewDoesNotOverride) {
 TEST(DisplacementState, SerializesByteExactly) {
   DisplacementState s;
   s.cosine = {0.0f, 0.5f, 1.0f, 1e-30f, -0.0f, 0.70710677f};
+  s.input_positions = 4;
   const std::vector<std::uint8_t> bytes = serialize_state(s);
-  EXPECT_EQ(bytes.size(), 8u + 8u + 4u * 6u);
+  EXPECT_EQ(bytes.size(), 8u + 16u + 4u * 6u);
   const DisplacementState back = deserialize_state(bytes);
   EXPECT_TRUE(same_bytes(back.cosine, s.cosine));
+  EXPECT_EQ(back.input_positions, 4u);
+  // The earlier record without input_positions still reads (no anchors for such a run).
+  std::vector<std::uint8_t> v1(bytes.begin(), bytes.begin() + 16);
+  v1[7] = '1';
+  v1.insert(v1.end(), bytes.begin() + 24, bytes.end());
+  const DisplacementState old = deserialize_state(v1);
+  EXPECT_TRUE(same_bytes(old.cosine, s.cosine));
+  EXPECT_EQ(old.input_positions, 0u);
+  DisplacementState too_many = s;
+  too_many.input_positions = 7;
+  EXPECT_THROW((void)deserialize_state(serialize_state(too_many)), InputError);
   EXPECT_EQ(serialize_state(back), bytes);
   EXPECT_TRUE(deserialize_state(serialize_state({})).cosine.empty());
   std::vector<std::uint8_t> cut(bytes.begin(), bytes.end() - 1);

@@ -146,10 +146,10 @@ void run_render(const RenderArgs& args) {
                                normalization.translation.z()}}};
     meta["supersample"] = args.supersample;
     const nlohmann::json doc = cameras_to_json(cameras, meta);
-    write_atomically(dir / "cameras.json", [&](const fs::path& tmp) {
+    write_atomically(dir / kCamerasFileName, [&](const fs::path& tmp) {
       std::ofstream out(tmp);
       out << doc.dump(2) << "\n";
-      if (!out) throw IoError("cannot write '" + (dir / "cameras.json").string() + "'");
+      if (!out) throw IoError("cannot write '" + (dir / kCamerasFileName).string() + "'");
     });
   });
   spdlog::info("wrote {} views and {}", views.size(),

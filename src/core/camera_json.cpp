@@ -68,7 +68,7 @@ nlohmann::json cameras_to_json(const std::vector<NamedCamera>& cameras,
 
 std::vector<NamedCamera> read_cameras(const fs::path& path) {
   std::error_code ec;
-  const fs::path file = fs::is_directory(path, ec) ? path / "cameras.json" : path;
+  const fs::path file = fs::is_directory(path, ec) ? path / kCamerasFileName : path;
   std::ifstream in(file, std::ios::binary);
   if (!in) throw IoError("cannot open '" + file.string() + "': no such file or unreadable");
   nlohmann::json j;

@@ -23,6 +23,10 @@
 
 namespace e3d {
 
+// The name a folder holds its cameras under: `render`'s output folder and a run directory
+// (pipeline/run_directory.hpp).
+inline constexpr const char* kCamerasFileName = "cameras.json";
+
 struct NamedCamera {
   std::string view;  // the file stem or run folder it was written for; may be empty
   Camera camera;

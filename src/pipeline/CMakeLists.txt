@@ -16,7 +16,7 @@ target_link_libraries(elevate3d_pipeline
 # `elevate3d benchmark` (issue 7): degrade, refine with variants, evaluate, aggregate.
 target_sources(elevate3d_pipeline PRIVATE benchmark.cpp benchmark_assets.cpp benchmark_tables.cpp)
 target_link_libraries(elevate3d_pipeline PUBLIC elevate3d_eval)
-target_sources(elevate3d_pipeline PRIVATE run_state.cpp run_records.cpp)
+target_sources(elevate3d_pipeline PRIVATE run_state.cpp run_directory.cpp)
 # `elevate3d batch` (issue 19): manifests, shards, completion records, child processes, merge;
 # the benchmark above runs through it.
 target_sources(elevate3d_pipeline PRIVATE

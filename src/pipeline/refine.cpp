@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -32,6 +31,7 @@
 #include "geometry/unproject.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/refine_detail.hpp"
+#include "pipeline/run_directory.hpp"
 #include "pipeline/run_state.hpp"
 #include "render/depth_control.hpp"
 #include "render/gbuffer.hpp"
@@ -87,14 +87,6 @@ Image normals_to_color(const Image& normals, const Image& foreground) {
   return out;
 }
 
-std::string view_folder_name(int order, const ViewAngles& a) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%02d_%+04d_%+03d", order,
-                static_cast<int>(std::lround(a.yaw_deg)),
-                static_cast<int>(std::lround(a.pitch_deg)));
-  return buf;
-}
-
 // The planner's options are the config's, with the run's seed.
 PlannerOptions planner_options(const RefineConfig& c) {
   PlannerOptions o = c.views.planner;
@@ -132,15 +124,6 @@ bool has_any_texture(const Mesh& m) {
   return std::any_of(m.materials.begin(), m.materials.end(),
                      [](const Material& mt) { return mt.base_color_texture != nullptr; });
 }
-
-// ---- Writing the run directory.
-
-constexpr const char* kRefinedRaw = "refined.rawimg";
-constexpr const char* kReferenceRaw = "reference.rawimg";
-constexpr const char* kReferenceDepthRaw = "reference_depth.rawimg";
-constexpr const char* kPatchRaw = "patch.rawmesh";
-constexpr const char* kMeshRaw = "mesh.rawmesh";
-constexpr const char* kDisplacementState = "displacement.state";
 
 // ---- The loop's state.
 
@@ -213,12 +196,12 @@ void rerender_projection_depths(Loop& loop) {
 // supersampling). The planner's refined views up to the last fusion had their depth re-rendered
 // by set_mesh (mark_refined without a depth map renders the same); later ones keep the loop's.
 void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
-  const auto folder = [&](const CheckpointView& v) { return loop.run_dir / v.record.folder; };
+  const auto folder = [&](const CheckpointView& v) { return loop.run.view(v.record.folder); };
   if (checkpoint.last_fusion_order >= 0) {
     const auto& fused = checkpoint.views.at(static_cast<std::size_t>(checkpoint.last_fusion_order));
-    loop.current = read_raw_mesh(folder(fused) / kMeshRaw);
+    loop.current = read_raw_mesh(folder(fused).mesh_raw());
     if (displacement_fusion(loop.config)) {
-      const std::string bytes = read_file(folder(fused) / kDisplacementState);
+      const std::string bytes = read_file(folder(fused).displacement_state());
       loop.displacement = deserialize_state(std::span<const std::uint8_t>(
           reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
     }
@@ -229,7 +212,7 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   loop.planner->restore(checkpoint.planner);
   for (const CheckpointView& v : checkpoint.views) {
     if (v.record.type == RefineType::kSkip) continue;
-    const Image refined = read_raw_image(folder(v) / kRefinedRaw);
+    const Image refined = read_raw_image(folder(v).refined_raw());
     Image depth = loop.renderer->render(v.camera).depth;
     project_refined(loop, v.camera, refined, depth);
     if (v.record.order <= checkpoint.last_fusion_order) {
@@ -238,12 +221,12 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
       loop.planner->mark_refined(v.camera, std::move(depth));
     }
     if (v.has_patch) {
-      loop.patches.push_back(read_raw_mesh(folder(v) / kPatchRaw));
+      loop.patches.push_back(read_raw_mesh(folder(v).patch_raw()));
       loop.patch_cameras.push_back(v.camera);
     }
     if (!loop.reference) {
-      loop.reference = read_raw_image(folder(v) / kReferenceRaw);
-      loop.reference_depth = read_raw_image(folder(v) / kReferenceDepthRaw);
+      loop.reference = read_raw_image(folder(v).reference_raw());
+      loop.reference_depth = read_raw_image(folder(v).reference_depth_raw());
     }
   }
   if (checkpoint.last_fusion_order >= 0) rerender_projection_depths(loop);
@@ -253,15 +236,15 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   for (const CheckpointView& v : checkpoint.views) {
     if (v.record.order == checkpoint.last_fusion_order) continue;
     std::error_code ec;
-    fs::remove(folder(v) / kMeshRaw, ec);
+    fs::remove(folder(v).mesh_raw(), ec);
   }
   // A run killed after its checkpoint but before views.json or cameras.json ends with all three.
-  write_run_records(loop.run_dir, loop.checkpoint);
+  loop.run.write_records(loop.checkpoint);
 }
 
 // checkpoint.json (everything a resume needs besides the view folders), views.json and
 // cameras.json, rewritten after every view.
-void write_checkpoint(const Loop& loop) { write_run_records(loop.run_dir, loop.checkpoint); }
+void write_checkpoint(const Loop& loop) { loop.run.write_records(loop.checkpoint); }
 
 void finish_view(Loop& loop, const RefineViewRecord& rec, const Camera& camera, bool has_patch) {
   loop.checkpoint.views.push_back({rec, camera, has_patch});
@@ -273,7 +256,7 @@ void finish_view(Loop& loop, const RefineViewRecord& rec, const Camera& camera, 
     // Raw fused meshes are large (tens of MB at the defaults); mesh.ply stays for people.
     const auto& old = loop.checkpoint.views.at(static_cast<std::size_t>(loop.superseded_fusion));
     std::error_code ec;
-    fs::remove(loop.run_dir / old.record.folder / kMeshRaw, ec);
+    fs::remove(loop.run.view(old.record.folder).mesh_raw(), ec);
     loop.superseded_fusion = -1;
   }
   if (loop.callbacks.view_finished) loop.callbacks.view_finished(rec);
@@ -312,41 +295,42 @@ void refine_texture(Loop& loop, ViewWork& w, int order) {
 // The view's folder, written atomically: the files for people, and the raw state a resume reads.
 void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewRecord& rec) {
   with_write_reason([&] {
-    write_directory_atomically(loop.run_dir / rec.folder, [&](const fs::path& dir) {
-      write_image(dir / "render.png", w.g.color);
-      write_image(dir / "mask.png", w.assessment.mask);
+    write_directory_atomically(loop.run.view(rec.folder).path(), [&](const fs::path& tmp) {
+      const ViewFolder dir(tmp);
+      write_image(dir.render(), w.g.color);
+      write_image(dir.mask(), w.assessment.mask);
       if (loop.reference && loop.checkpoint.refined_count > 0) {
-        write_image(dir / "grid.png", hconcat(*loop.reference, w.render_rgb));
+        write_image(dir.grid(), hconcat(*loop.reference, w.render_rgb));
       }
-      write_image(dir / "depth_control.png", w.depth_control);
-      write_image(dir / "refined.png", w.refined);
-      write_image(dir / "depth_prior.exr", w.g.depth, BitDepth::kFloat);
-      write_raw_image(dir / kRefinedRaw, w.refined);
+      write_image(dir.depth_control(), w.depth_control);
+      write_image(dir.refined(), w.refined);
+      write_image(dir.depth_prior(), w.g.depth, BitDepth::kFloat);
+      write_raw_image(dir.refined_raw(), w.refined);
       if (w.set_reference) {
-        write_raw_image(dir / kReferenceRaw, *loop.reference);
-        write_raw_image(dir / kReferenceDepthRaw, *loop.reference_depth);
+        write_raw_image(dir.reference_raw(), *loop.reference);
+        write_raw_image(dir.reference_depth_raw(), *loop.reference_depth);
       }
       if (w.did_geometry) {
-        write_image(dir / "normals_pred.png", normals_to_color(w.pred, w.g.foreground));
-        write_image(dir / "normals_base.png", normals_to_color(w.base_n, w.g.foreground));
-        write_image(dir / "normals_blend.png", normals_to_color(w.blend, w.g.foreground));
-        if (!w.depth_out.empty()) write_image(dir / "depth.exr", w.depth_out, BitDepth::kFloat);
-        if (!w.filter.empty()) write_image(dir / "filter_mask.png", w.filter);
+        write_image(dir.normals_pred(), normals_to_color(w.pred, w.g.foreground));
+        write_image(dir.normals_base(), normals_to_color(w.base_n, w.g.foreground));
+        write_image(dir.normals_blend(), normals_to_color(w.blend, w.g.foreground));
+        if (!w.depth_out.empty()) write_image(dir.depth(), w.depth_out, BitDepth::kFloat);
+        if (!w.filter.empty()) write_image(dir.filter_mask(), w.filter);
         if (!w.region.empty()) {
-          write_image(dir / "change_region.png", w.region);
-          write_image(dir / "delta_depth.exr", w.delta_depth, BitDepth::kFloat);
+          write_image(dir.change_region(), w.region);
+          write_image(dir.delta_depth(), w.delta_depth, BitDepth::kFloat);
         }
         if (!w.patch.faces.empty()) {
-          write_ply(dir / "patch.ply", w.patch);
-          write_raw_mesh(dir / kPatchRaw, w.patch);
+          write_ply(dir.patch(), w.patch);
+          write_raw_mesh(dir.patch_raw(), w.patch);
         }
         if (w.fused) {
-          write_ply(dir / "mesh.ply", loop.current);
-          write_raw_mesh(dir / kMeshRaw, loop.current);
+          write_ply(dir.mesh(), loop.current);
+          write_raw_mesh(dir.mesh_raw(), loop.current);
           if (displacement_fusion(loop.config)) {
             const std::vector<std::uint8_t> state = serialize_state(loop.displacement);
             write_file_atomically(
-                dir / kDisplacementState,
+                dir.displacement_state(),
                 std::span<const char>(reinterpret_cast<const char*>(state.data()), state.size()));
           }
         }
@@ -425,7 +409,7 @@ bool run_view(Loop& loop) {
     throw BackendError("view " + std::to_string(order + 1) + " (yaw " +
                        std::to_string(std::lround(pv->angles.yaw_deg)) + ", pitch " +
                        std::to_string(std::lround(pv->angles.pitch_deg)) + "): " + e.what() +
-                       ". The run directory '" + loop.run_dir.string() + "' keeps the " +
+                       ". The run directory '" + loop.run.root().string() + "' keeps the " +
                        std::to_string(done) + " finished view" + (done == 1 ? "" : "s") +
                        ": once the models answer again, run the same command with --resume to "
                        "continue");
@@ -448,7 +432,7 @@ bool run_view(Loop& loop) {
   rec.seconds["projection"] = seconds_since(t0);
   rec.mesh_faces = static_cast<std::int64_t>(loop.current.faces.size());
 
-  rec.folder = view_folder_name(order, pv->angles);
+  rec.folder = RunDirectory::view_folder_name(order, pv->angles);
   write_view_folder(loop, w, rec);
   finish_view(loop, rec, w.camera, !w.patch.faces.empty());
   return true;
@@ -507,24 +491,23 @@ void write_summary(const Loop& loop, const Mesh& exported, const Similarity& to_
     tiles.push_back(
         {after.render(c, ro).color, "refined " + std::to_string(static_cast<int>(yaw))});
   }
-  with_write_reason(
-      [&] { write_image(loop.run_dir / "summary.png", make_contact_sheet(tiles, 4)); });
+  with_write_reason([&] { write_image(loop.run.summary(), make_contact_sheet(tiles, 4)); });
 }
 
 }  // namespace
 
 RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs::path& run_dir,
                          const RefineCallbacks& callbacks, const RefineOptions& options) {
+  const RunDirectory run(run_dir);
   const auto t_run = Clock::now();
   validate_config(config);
   const ThreadCount threads(config.run.threads);
   if (input.faces.empty()) throw InputError("refine: the input mesh has no faces");
   const std::string input_hash = mesh_fingerprint(input);
-  const std::optional<RunCheckpoint> resume_from =
-      prepare_run_directory(run_dir, config, options, input_hash);
-  const bool was_complete = resume_from && fs::exists(run_dir / "refined.glb");
+  const std::optional<RunCheckpoint> resume_from = run.prepare(config, options, input_hash);
+  const bool was_complete = resume_from && fs::exists(run.refined_model());
 
-  Loop loop(config, run_dir, callbacks);
+  Loop loop(config, run, callbacks);
   loop.base = input;
   // The library's own check (loaders have run it already): NaN, ranges, degenerate faces.
   sanitize_mesh(loop.base, "the input mesh");
@@ -545,7 +528,7 @@ RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs
     result.was_complete = was_complete;
     if (was_complete) {
       spdlog::info("refine --resume: the run in '{}' had finished; exporting it again",
-                   run_dir.string());
+                   run.root().string());
     }
     if (callbacks.resumed) {
       std::vector<RefineViewRecord> done;
@@ -562,7 +545,7 @@ RefineResult refine_mesh(const Mesh& input, const RefineConfig& config, const fs
   const auto t_export = Clock::now();
   result.mesh = export_model(loop, input, to_unit, &result.export_stats);
   result.seconds_export = seconds_since(t_export);
-  with_write_reason([&] { write_mesh(run_dir / "refined.glb", result.mesh); });
+  with_write_reason([&] { write_mesh(run.refined_model(), result.mesh); });
   write_summary(loop, result.mesh, to_unit);
   result.seconds_total = seconds_since(t_run);
   return result;

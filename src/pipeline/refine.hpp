@@ -85,7 +85,7 @@ struct RefineResult {
 };
 
 // Runs the loop on `input` (any frame; normalized internally) with `config`, writing the run
-// directory `run_dir` (pipeline/run_state.hpp lists its files): run.json (input and config
+// directory `run_dir` (pipeline/run_directory.hpp lists its files): run.json (input and config
 // fingerprints), config.yaml, views.json, checkpoint.json after every view, one folder per refined
 // view, then refined.glb and summary.png. Before the loop, a probe file checks that `run_dir` is
 // writable. Every file is written atomically, so a failure never leaves a half-written one.

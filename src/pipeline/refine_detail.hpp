@@ -16,7 +16,7 @@
 #include "geometry/displacement.hpp"
 #include "pipeline/config.hpp"
 #include "pipeline/refine.hpp"
-#include "pipeline/run_state.hpp"
+#include "pipeline/run_directory.hpp"
 #include "render/gbuffer.hpp"
 #include "texture/projection_texture.hpp"
 #include "views/planner.hpp"
@@ -42,9 +42,9 @@ inline std::uint64_t view_seed(std::uint64_t run_seed, int order) {
 inline bool displacement_fusion(const RefineConfig& c) { return c.fusion.method == "displacement"; }
 
 struct Loop {
-  Loop(const RefineConfig& c, const fs::path& dir, const RefineCallbacks& cb)
+  Loop(const RefineConfig& c, const RunDirectory& dir, const RefineCallbacks& cb)
       : config(c),
-        run_dir(dir),
+        run(dir),
         callbacks(cb),
         resolution(c.run.resolution),
         geometry(!c.run.texture_only),
@@ -52,7 +52,7 @@ struct Loop {
         refined_projection(projection) {}
 
   const RefineConfig& config;
-  const fs::path& run_dir;
+  const RunDirectory& run;
   const RefineCallbacks& callbacks;
   int resolution = 512;
   bool geometry = true;                          // not texture-only

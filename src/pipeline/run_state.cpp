@@ -3,18 +3,12 @@
 #include <fcntl.h>
 #include <unistd.h>
 
-#include <spdlog/spdlog.h>
-#include <algorithm>
-#include <cctype>
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <limits>
-#include <map>
 #include <memory>
-#include <nlohmann/json.hpp>
-#include <optional>
 #include <sstream>
 
 #include "core/atomic_write.hpp"
@@ -220,7 +214,7 @@ std::vector<std::string> differing_config_keys(const RefineConfig& a, const Refi
 }
 
 void check_writable_directory(const fs::path& dir, const std::string& what) {
-  const fs::path probe = dir / (".e3d-write-probe-" + std::to_string(::getpid()));
+  const fs::path probe = dir / (kWriteProbePrefix + std::to_string(::getpid()));
   const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) {
     throw IoError("cannot write in " + what + " '" + dir.string() + "': " + errno_text());
@@ -331,154 +325,6 @@ Mesh read_raw_mesh(const fs::path& path) {
   r.end();
   // Indices are checked by the consumers' own sanitizing; a damaged file fails their checks.
   return m;
-}
-
-// ---- Preparing the run directory (refine_mesh).
-
-namespace {
-
-// run.json: what the run directory was made from.
-nlohmann::json run_json(const RefineOptions& options, const std::string& input_hash,
-                        const std::string& config_hash) {
-  return {{"format", 1},
-          {"input", {{"name", options.input_name}, {"hash", input_hash}}},
-          {"config_hash", config_hash}};
-}
-
-// A view folder's name starts with its two-digit (or longer) order and '_'.
-bool is_view_folder_name(const std::string& name) {
-  std::size_t digits = 0;
-  while (digits < name.size() && std::isdigit(static_cast<unsigned char>(name[digits]))) ++digits;
-  return digits >= 2 && digits < name.size() && name[digits] == '_';
-}
-
-// Removes what a stopped run left beyond its checkpoint: view folders it does not list (killed
-// between writing a folder and the checkpoint) and temporary files and folders of atomic writes.
-void discard_unlisted(const fs::path& run_dir, const RunCheckpoint& checkpoint) {
-  std::vector<std::string> listed;
-  for (const CheckpointView& v : checkpoint.views) listed.push_back(v.record.folder);
-  std::vector<fs::path> doomed;
-  for (const fs::directory_entry& e : fs::directory_iterator(run_dir)) {
-    const std::string name = e.path().filename().string();
-    const bool temporary =
-        name.size() > 1 && name[0] == '.' && name.find(".tmp-") != std::string::npos;
-    const bool unlisted = e.is_directory() && is_view_folder_name(name) &&
-                          std::find(listed.begin(), listed.end(), name) == listed.end();
-    if (temporary || unlisted) doomed.push_back(e.path());
-  }
-  for (const fs::path& p : doomed) {
-    spdlog::info("refine --resume: removing '{}', which the checkpoint does not list", p.string());
-    std::error_code ec;
-    fs::remove_all(p, ec);
-    if (ec) throw IoError("cannot remove '" + p.string() + "': " + ec.message());
-  }
-}
-
-// Checks that `run_dir` (which holds run.json) belongs to this input and config.
-void check_same_run(const fs::path& run_dir, const nlohmann::json& run, const RefineConfig& config,
-                    const RefineOptions& options, const std::string& input_hash) {
-  const std::string then_name = run.at("input").at("name").get<std::string>();
-  const std::string then_hash = run.at("input").at("hash").get<std::string>();
-  if (then_hash != input_hash) {
-    const std::string was = "the run directory '" + run_dir.string() + "' was made from '" +
-                            then_name + "' (hash " + then_hash + ")";
-    if (then_name == options.input_name) {
-      throw InputError("refine --resume: " + was + ", and that input has changed since (hash " +
-                       input_hash + " now); give a new run directory");
-    }
-    throw InputError("refine --resume: " + was + ", not '" + options.input_name + "' (hash " +
-                     input_hash + "); give that input or a new run directory");
-  }
-  if (run.at("config_hash").get<std::string>() == config_fingerprint(config)) return;
-  const RefineConfig stored = parse_config_yaml(read_file(run_dir / "config.yaml"));
-  std::string keys;
-  for (const std::string& k : differing_config_keys(stored, config)) {
-    keys += (keys.empty() ? "" : ", ") + k + " (" + config_value(stored, k) + " then, " +
-            config_value(config, k) + " now)";
-  }
-  throw InputError("refine --resume: the config differs from the one the run in '" +
-                   run_dir.string() + "' was started with" +
-                   (keys.empty() ? std::string() : ", in " + keys) +
-                   "; resume without config options to reuse its config.yaml, or give a new run "
-                   "directory");
-}
-
-// Only debris of a run killed before its run.json: the probe, temporaries, config.yaml.
-bool only_set_up_debris(const fs::path& run_dir) {
-  std::error_code ec;
-  for (const fs::directory_entry& e : fs::directory_iterator(run_dir, ec)) {
-    const std::string n = e.path().filename().string();
-    const bool temporary = n[0] == '.' && n.find(".tmp-") != std::string::npos;
-    if (n != "config.yaml" && n.rfind(".e3d-write-probe-", 0) != 0 && !temporary) return false;
-  }
-  return !ec;
-}
-
-}  // namespace
-
-std::optional<RunCheckpoint> prepare_run_directory(const fs::path& run_dir,
-                                                   const RefineConfig& config,
-                                                   const RefineOptions& options,
-                                                   const std::string& input_hash) {
-  std::error_code ec;
-  bool empty =
-      !fs::exists(run_dir, ec) || (fs::is_directory(run_dir, ec) && fs::is_empty(run_dir, ec));
-  const bool is_run = fs::is_regular_file(run_dir / "run.json", ec);
-  // A run stopped while it set its directory up has nothing to resume: start it afresh.
-  if (!empty && !is_run && options.resume && only_set_up_debris(run_dir)) {
-    spdlog::warn("refine --resume: '{}' was left before its run began; starting afresh there",
-                 run_dir.string());
-    for (const fs::directory_entry& e : fs::directory_iterator(run_dir)) fs::remove_all(e.path());
-    empty = true;
-  }
-  if (!empty && !options.resume) {
-    throw InputError("refine: the run directory '" + run_dir.string() +
-                     "' exists and is not empty; give a new one" +
-                     (is_run ? std::string(", or --resume to continue the run in it") : ""));
-  }
-  if (!empty && !is_run) {
-    throw InputError("refine --resume: '" + run_dir.string() +
-                     "' is not a run directory of elevate3d refine (it has no run.json); give the "
-                     "--run-dir of an earlier run, or a new one");
-  }
-  if (empty && options.resume) {
-    spdlog::warn("refine --resume: nothing to resume in '{}'; starting a new run there",
-                 run_dir.string());
-  }
-  if (empty) {
-    fs::create_directories(run_dir, ec);
-    if (ec)
-      throw IoError("cannot create the run directory '" + run_dir.string() + "': " + ec.message());
-  }
-  check_writable_directory(run_dir, "the run directory");
-  if (empty) {
-    const std::string yaml = config_to_yaml(config);
-    write_file_atomically(run_dir / "config.yaml", std::span<const char>(yaml.data(), yaml.size()));
-    const std::string run =
-        run_json(options, input_hash, config_fingerprint(config)).dump(2) + "\n";
-    write_file_atomically(run_dir / "run.json", std::span<const char>(run.data(), run.size()));
-    return std::nullopt;
-  }
-  nlohmann::json run;
-  try {
-    run = nlohmann::json::parse(read_file(run_dir / "run.json"));
-    check_same_run(run_dir, run, config, options, input_hash);
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError("refine --resume: '" + (run_dir / "run.json").string() + "' is damaged (" +
-                     e.what() + "); give a new run directory");
-  }
-  const fs::path cp = run_dir / "checkpoint.json";
-  RunCheckpoint checkpoint;  // no checkpoint yet: stopped before the first view finished
-  if (fs::exists(cp, ec)) {
-    try {
-      checkpoint = checkpoint_from_json(nlohmann::json::parse(read_file(cp)), cp.string());
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError("refine --resume: '" + cp.string() + "' is damaged (" + e.what() +
-                       "); give a new run directory");
-    }
-  }
-  discard_unlisted(run_dir, checkpoint);
-  return checkpoint;
 }
 
 }  // namespace e3d

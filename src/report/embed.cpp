@@ -14,6 +14,7 @@
 #include "core/error.hpp"
 #include "core/image_io.hpp"
 #include "io/mesh_io.hpp"
+#include "pipeline/run_directory.hpp"
 #include "pipeline/run_state.hpp"
 #include "render/gbuffer.hpp"
 
@@ -132,43 +133,40 @@ ModelScript write_model_script(const fs::path& model, const fs::path& script,
 }
 
 std::vector<ViewStrip> write_view_strips(const fs::path& run_dir, const fs::path& page_dir) {
-  const fs::path file = run_dir / "checkpoint.json";
+  const RunDirectory run(run_dir);
   std::error_code ec;
-  if (!fs::is_regular_file(file, ec)) return {};
-  RunCheckpoint checkpoint;
-  try {
-    checkpoint = checkpoint_from_json(nlohmann::json::parse(read_file(file)), file.string());
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError("report: '" + file.string() + "' is damaged: " + e.what());
-  }
+  if (!fs::is_regular_file(run.checkpoint(), ec)) return {};
+  const RunCheckpoint checkpoint = run.read_checkpoint("report").value_or(RunCheckpoint());
   struct Stage {
-    const char* file;
+    fs::path (ViewFolder::*file)() const;
     const char* label;
   };
-  static constexpr Stage kStages[] = {{"render.png", "render"},
-                                      {"refined.png", "refined image"},
-                                      {"normals_pred.png", "predicted normals"},
-                                      {"mask.png", "refinement mask"},
-                                      {"filter_mask.png", "filter mask"}};
+  static constexpr Stage kStages[] = {{&ViewFolder::render, "render"},
+                                      {&ViewFolder::refined, "refined image"},
+                                      {&ViewFolder::normals_pred, "predicted normals"},
+                                      {&ViewFolder::mask, "refinement mask"},
+                                      {&ViewFolder::filter_mask, "filter mask"}};
   std::vector<ViewStrip> strips;
   for (const CheckpointView& v : checkpoint.views) {
     const RefineViewRecord& r = v.record;
     ViewStrip strip{view_title(r), view_note(r), {}};
     if (!r.folder.empty()) {
-      const fs::path from = run_dir / r.folder;
+      const ViewFolder from = run.view(r.folder);
+      // The page keeps the view folders' file names, below views/.
       const fs::path rel = fs::path("views") / r.folder;
       for (const Stage& s : kStages) {
         StripImage im{s.label, ""};
-        if (fs::is_regular_file(from / s.file, ec)) {
-          copy_into(from / s.file, page_dir / rel / s.file);
-          im.src = (rel / s.file).generic_string();
+        const fs::path file = (from.*s.file)();
+        if (fs::is_regular_file(file, ec)) {
+          copy_into(file, page_dir / rel / file.filename());
+          im.src = (rel / file.filename()).generic_string();
         }
         strip.images.push_back(im);
       }
       // The fused mesh after this view, as its normals from the view's camera.
       StripImage fused{"fused mesh (normals)", ""};
-      if (fs::is_regular_file(from / "mesh.ply", ec)) {
-        const Mesh mesh = read_mesh(from / "mesh.ply");
+      if (fs::is_regular_file(from.mesh(), ec)) {
+        const Mesh mesh = read_mesh(from.mesh());
         const GBuffer g = render_gbuffer(mesh, v.camera);
         fs::create_directories(page_dir / rel, ec);
         write_image(page_dir / rel / "fused.png", normal_to_color(g));

@@ -36,11 +36,11 @@ ModelScript write_model_script(const std::filesystem::path& model,
                                const std::filesystem::path& script, const std::string& key,
                                int max_texture);
 
-// The strips of a refine run directory (pipeline/run_state.hpp): for each view of views.json in
-// order, its images copied to page_dir/views/<folder>/ (render, refined, predicted normals,
-// refinement mask, filter mask) and fused.png, the normals of the view's mesh.ply rendered from
-// the view's camera (checkpoint.json) when the view fused; skipped views get a strip without
-// images. URLs are relative to page_dir. Throws InputError for a damaged views.json or
+// The strips of a refine run directory (pipeline/run_directory.hpp): for each view its
+// checkpoint lists, in order, its images copied to page_dir/views/<folder>/ (render, refined,
+// predicted normals, refinement mask, filter mask) and fused.png, the normals of the view's
+// mesh.ply rendered from the view's camera (checkpoint.json) when the view fused; skipped views
+// get a strip without images. URLs are relative to page_dir. Throws InputError for a damaged
 // checkpoint.json, IoError when a file cannot be copied or written.
 [[nodiscard]] std::vector<ViewStrip> write_view_strips(const std::filesystem::path& run_dir,
                                                        const std::filesystem::path& page_dir);

@@ -20,6 +20,7 @@
 #include "io/mesh_io.hpp"
 #include "pipeline/config.hpp"
 #include "pipeline/refine.hpp"
+#include "pipeline/run_directory.hpp"
 #include "pipeline/run_state.hpp"
 #include "views/presets.hpp"
 
@@ -56,16 +57,11 @@ struct RefineArgs {
 
   // Whether any option sets a config value (a resume without any reuses the stored config).
   [[nodiscard]] bool sets_config() const {
-    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint ||
-           reference || resolution || device || method || max_views || threads || export_faces ||
-           texture_only || geometry_only || no_depth_prior;
+    return !config.empty() || !sets.empty() || seed || prompt || backend || endpoint || reference ||
+           resolution || device || method || max_views || threads || export_faces || texture_only ||
+           geometry_only || no_depth_prior;
   }
 };
-
-std::string default_run_dir(const std::string& output) {
-  fs::path p(output);
-  return (p.parent_path() / (p.stem().string() + "_run")).string();
-}
 
 // Progress on stderr. On a terminal: two bars redrawn in place with \r (views: the main schedule's
 // position and an ETA for its remaining views from the mean seconds per refined view, then
@@ -199,9 +195,9 @@ void check_output_folder(const std::string& output) {
   check_writable_directory(dir, "the output's folder");
 }
 
-RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) {
+RefineConfig resolve_config(const RefineArgs& args, const RunDirectory& run) {
   RefineConfig config;
-  const fs::path stored = fs::path(run_dir) / "config.yaml";
+  const fs::path stored = run.config_yaml();
   if (args.resume && !args.sets_config() && fs::is_regular_file(stored)) {
     // A resume without config options continues with the run's own config.
     load_config(config, stored);
@@ -229,9 +225,11 @@ RefineConfig resolve_config(const RefineArgs& args, const std::string& run_dir) 
 }
 
 void run_refine(const RefineArgs& args) {
-  const std::string run_dir =
-      args.run_dir.empty() && !args.output.empty() ? default_run_dir(args.output) : args.run_dir;
-  const RefineConfig config = resolve_config(args, run_dir);
+  const RunDirectory run = args.run_dir.empty() && !args.output.empty()
+                               ? RunDirectory::beside_output(args.output)
+                               : RunDirectory(args.run_dir);
+  const std::string run_dir = run.root().string();
+  const RefineConfig config = resolve_config(args, run);
   validate_config(config);
   if (args.print_config) {
     std::fputs(config_to_yaml(config).c_str(), stdout);
@@ -279,7 +277,7 @@ void run_refine(const RefineArgs& args) {
   options.input_name = args.input;
   RefineResult result;
   try {
-    result = refine_mesh(mesh, config, run_dir, cb, options);
+    result = refine_mesh(mesh, config, run.root(), cb, options);
   } catch (...) {
     if (!args.quiet) progress.done();
     throw;
@@ -290,8 +288,9 @@ void run_refine(const RefineArgs& args) {
     if (result.was_complete) {
       spdlog::info("the run in {} had already finished; exported it again", run_dir);
     }
-    spdlog::info("refined {} in {:.0f} s ({} views); wrote {}; run directory {} (summary.png)",
-                 args.input, result.seconds_total, result.views.size(), args.output, run_dir);
+    spdlog::info("refined {} in {:.0f} s ({} views); wrote {}; run directory {} ({})", args.input,
+                 result.seconds_total, result.views.size(), args.output, run_dir,
+                 run.summary().filename().string());
   }
 }
 

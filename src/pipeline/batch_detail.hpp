@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/batch.hpp"
+#include "pipeline/run_directory.hpp"
 
 namespace e3d::batch_detail {
 
@@ -23,10 +24,10 @@ inline constexpr const char* kHq = "HQ";
 struct ObjectPaths {
   fs::path dir, record, log, progress, lq, lq_info, lq_metrics;
   [[nodiscard]] fs::path variant_dir(const std::string& v) const { return dir / v; }
-  [[nodiscard]] fs::path run_dir(const std::string& v) const { return dir / v / "run"; }
-  [[nodiscard]] fs::path refined(const std::string& v) const {
-    return dir / v / "run" / "refined.glb";
+  [[nodiscard]] RunDirectory run(const std::string& v) const {
+    return RunDirectory(dir / v / "run");
   }
+  [[nodiscard]] fs::path refined(const std::string& v) const { return run(v).refined_model(); }
   [[nodiscard]] fs::path refine_info(const std::string& v) const { return dir / v / "refine.json"; }
   [[nodiscard]] fs::path metrics(const std::string& v) const { return dir / v / "metrics.json"; }
   [[nodiscard]] fs::path eval_dir(const std::string& v) const { return dir / v / "eval"; }

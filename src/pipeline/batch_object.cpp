@@ -308,7 +308,7 @@ class ObjectRun {
       return false;
     }
     try {
-      const fs::path run_dir = paths_.run_dir(v.name);
+      const fs::path run_dir = paths_.run(v.name).root();
       fs::create_directories(paths_.variant_dir(v.name));
       RefineCallbacks cb;
       cb.view_started = [&](int order, const PlannedView& pv) {

@@ -14,6 +14,7 @@
 
 #include "core/atomic_write.hpp"
 #include "core/error.hpp"
+#include "pipeline/run_directory.hpp"
 #include "pipeline/run_state.hpp"
 #include "report/embed.hpp"
 #include "report/page.hpp"
@@ -205,13 +206,10 @@ std::string recorded(const json& j, const char* key) {
   return j.is_object() && j.contains(key) && j[key].is_string() ? j[key].get<std::string>() : "";
 }
 
-// The run directory of a refined model: its own folder when that is one (run/refined.glb), or
-// the refine's default NAME_run beside NAME.glb.
+// The run directory of a refined model (RunDirectory::of_refined_model); empty when none.
 fs::path run_dir_of(const fs::path& refined) {
-  if (refined.empty()) return {};
-  if (is_file(refined.parent_path() / "run.json")) return refined.parent_path();
-  const fs::path sibling = refined.parent_path() / (refined.stem().string() + "_run");
-  return is_file(sibling / "run.json") ? sibling : fs::path();
+  const std::optional<RunDirectory> run = RunDirectory::of_refined_model(refined);
+  return run ? run->root() : fs::path();
 }
 
 void add_eval(PageInputs& in, const fs::path& eval_dir, const ReportOptions& options) {
@@ -227,17 +225,20 @@ PageInputs run_inputs(const fs::path& run_dir, const ReportOptions& options) {
   in.title =
       options.title.empty() ? "elevate3d report: " + run_dir.filename().string() : options.title;
   in.run_dir = run_dir;
-  const json run = read_json(run_dir / "run.json");
+  const RunDirectory dir(run_dir);
+  // Read leniently, as JSON: the page shows what it can of a run, and the strips
+  // (report::write_view_strips) refuse a damaged checkpoint.
+  const json run = read_json(dir.run_json());
   std::string input;
   if (run.contains("input") && run["input"].is_object()) input = recorded(run["input"], "name");
-  in.degraded = model_ref(options.degraded, input, run_dir.parent_path(),
-                          (run_dir / "run.json").string(), "--degraded");
+  in.degraded = model_ref(options.degraded, input, run_dir.parent_path(), dir.run_json().string(),
+                          "--degraded");
   std::size_t views = 0;
-  if (is_file(run_dir / "checkpoint.json")) {
-    const json c = read_json(run_dir / "checkpoint.json");
+  if (is_file(dir.checkpoint())) {
+    const json c = read_json(dir.checkpoint());
     views = c.contains("views") && c["views"].is_array() ? c["views"].size() : 0;
   }
-  const bool finished = is_file(run_dir / "refined.glb");
+  const bool finished = is_file(dir.refined_model());
   if (!finished && views == 0 && options.refined.empty()) {
     throw InputError("report: the refine in '" + run_dir.string() +
                      "' has not finished any view yet (no checkpoint.json lists one, no "
@@ -248,7 +249,7 @@ PageInputs run_inputs(const fs::path& run_dir, const ReportOptions& options) {
   if (!options.refined.empty()) {
     in.refined = model_ref(options.refined, "", {}, "", "--refined");
   } else if (finished) {
-    in.refined = {fs::absolute(run_dir / "refined.glb"), ""};
+    in.refined = {fs::absolute(dir.refined_model()), ""};
   } else {
     in.refined.missing = fmt::format(
         "the refine has not finished ({} view(s) done, no refined.glb); `elevate3d refine "
@@ -357,10 +358,10 @@ void write_benchmark(ReportWriter& writer, const fs::path& dir, const ReportOpti
           in.original = model_ref({}, recorded(a, "path"), dir.parent_path(), tables.string(),
                                   "the asset file");
         }
-        const fs::path run = vdir / "run";
-        in.run_dir = is_file(run / "run.json") ? run : fs::path();
-        if (is_file(run / "refined.glb")) {
-          in.refined = {fs::absolute(run / "refined.glb"), ""};
+        const RunDirectory run(vdir / "run");
+        in.run_dir = run.is_run() ? run.root() : fs::path();
+        if (is_file(run.refined_model())) {
+          in.refined = {fs::absolute(run.refined_model()), ""};
         } else {
           in.refined.missing = "this variant's refine has not finished (no run/refined.glb)";
         }
@@ -438,7 +439,7 @@ ReportSource detect_report_source(const fs::path& dir) {
   if (is_file(dir / "benchmark.json") || is_file(dir / "batch.json")) {
     return ReportSource::kBenchmark;
   }
-  if (is_file(dir / "run.json")) return ReportSource::kRefineRun;
+  if (RunDirectory(dir).is_run()) return ReportSource::kRefineRun;
   if (is_file(dir / "metrics.json")) {
     const json m = read_json(dir / "metrics.json");
     if (m.is_object() && m.contains("models") && m["models"].is_array()) return ReportSource::kEval;

@@ -7,6 +7,10 @@ target_compile_definitions(test_config PRIVATE
 e3d_add_test(test_refine
   SOURCES refine_test.cpp
   LIBS elevate3d_pipeline elevate3d_eval elevate3d_io elevate3d_render)
+# The run directory's owner: its layout, its records' round trip, the foreign-run check.
+e3d_add_test(test_run_directory
+  SOURCES run_directory_test.cpp
+  LIBS elevate3d_pipeline)
 # Resume equivalence, refusals and disk-full handling of the run directory (issue 6).
 e3d_add_test(test_resume
   SOURCES resume_test.cpp

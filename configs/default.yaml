@@ -56,7 +56,7 @@ builtin:
   patch_stride: 3  # int: average and tent aggregation: patch positions on a grid of this stride (tent: ≤ 4)
 
 normals:
-  relief_strength: 4  # float: luminance relief: pixels of height per unit of luma
+  relief_strength: 1  # float: luminance relief: pixels of height per unit of luma
   relief_sigma_fine: 0.8  # float: luminance relief: band-pass lower scale (pixels)
   relief_sigma_coarse: 6  # float: luminance relief: band-pass upper scale (pixels)
 

@@ -3,8 +3,10 @@
 // Not a learned estimator: it reads detail normals off the refined image by treating its
 // band-pass luminance as a height field (darker is deeper, the usual "shape from shading"
 // heuristic of texture tools) and turning that field's gradients into view-space normals.
-// The result describes only fine relief around (0, 0, 1); the caller UDN-blends it with the
-// base normals of the mesh (geometry/normal_blend.hpp). A served learned predictor comes later.
+// The result describes only fine relief around (0, 0, 1) (backends' NormalsKind::kDetail): the
+// displacement fusion adds its slope to the mesh's surface, the Poisson fusion UDN-blends it with
+// the base normals of the mesh (geometry/normal_blend.hpp). Learned predictors are served
+// (models/remote/).
 //
 // Per foreground pixel (foreground > 0.5):
 //   L = 0.2126 R + 0.7152 G + 0.0722 B   (Rec. 709 luma of the straight RGB as stored)
@@ -30,7 +32,11 @@
 namespace e3d {
 
 struct LuminanceReliefOptions {
-  double strength = 4.0;      // pixels of height per unit of luma; ≥ 0
+  // Pixels of height per unit of luma; ≥ 0. 1: added to the mesh's surface as its own slope (the
+  // displacement fusion's detail residual), 4 made spot's renders rougher than the original's
+  // (RAPSD high-band gap over three 256² views 4.70 against the degraded input's 4.03; 1: 4.01)
+  // and its Chamfer 5% above the degraded input's (1: 0.4%; bench/RESULTS.md).
+  double strength = 1.0;
   double sigma_fine = 0.8;    // pixels: pre-smoothing (removes pixel noise); ≥ 0 (0: none)
   double sigma_coarse = 6.0;  // pixels: the band's upper scale; > sigma_fine, ≤ 256
 };

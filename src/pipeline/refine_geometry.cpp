@@ -22,6 +22,13 @@ Image kept_mask(const Image& mask, const Image& foreground) {
   return out;
 }
 
+// H×W×3 of the flat view-space normal (0, 0, 1): "no change" for detail normals.
+Image flat_normals(int h, int w) {
+  Image out(h, w, 3, 0.0f);
+  for (std::size_t i = 2; i < out.data().size(); i += 3) out.data()[i] = 1.0f;
+  return out;
+}
+
 // The current mesh changed (a fusion or a displacement): it becomes M̃_i, rendered anew.
 void mesh_changed(Loop& loop, ViewWork& w, int order) {
   loop.checkpoint.geometry_changed = true;
@@ -91,26 +98,18 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   // fraction cos² of the tilt's change (a quarter at 60°), and a detail map blended against the
   // mesh's own normals asked to flatten the mesh toward the camera. On a degraded spot at 512 px,
   // reference-geometry closed 48% / 36% of the Chamfer / normal-angle gap with the blends and
-  // 54% / 49% with this (bench/RESULTS.md).
-  DisplacementOptions options = loop.config.fusion.displacement;
+  // 54% / 49% with this; the built-in full refine at 256 px went from 17.18 dB and 28× the LQ's
+  // Chamfer to 20.46 dB and 1.004× (bench/RESULTS.md).
+  dv.target_normals = w.pred;
   if (loop.backend->normals_kind() == NormalsKind::kDetail) {
-    // Detail normals keep the earlier residual for now: the UDN blend against the blend of the
-    // mesh's face normals, Δz = 0 around R, no anchors. Their own null, the flat normal, raised the
-    // built-in full refine's PSNR on spot at 256 px from 17.18 to 20.37 dB and its Chamfer from
-    // 28× the LQ's to 1.05×, but made the 90° view of Refine.RefinedIsSharperThanTheDegradedInput
-    // rougher than the degraded input (RAPSD gap 2.02 against 1.32): issue 16 stays open on it.
-    dv.target_normals = w.blend;
-    dv.null_normals =
-        blend_normals(w.base_n, w.geometric_n, &w.g.foreground, loop.config.geometry.blend);
-    options.free_boundary = false;
-    options.anchor_weight = 0.0;
+    dv.null_normals = flat_normals(w.pred.height(), w.pred.width());
   } else {
-    dv.target_normals = w.pred;
     dv.null_normals = w.geometric_n;
   }
   dv.refine_mask = w.assessment.mask;
   dv.far_render = loop.renderer->render(opposite_camera(w.camera));
-  DisplacementResult r = displace_view(loop.current, dv, loop.displacement, options);
+  DisplacementResult r =
+      displace_view(loop.current, dv, loop.displacement, loop.config.fusion.displacement);
   w.region = std::move(r.region);
   w.delta_depth = std::move(r.delta_depth);
   rec.vertices_moved = r.stats.vertices_moved;

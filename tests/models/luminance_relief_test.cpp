@@ -15,6 +15,14 @@
 namespace e3d {
 namespace {
 
+// The predictor at 4 px of height per unit of luma (the default is 1): tilts of tens of degrees,
+// so that the checks below see the band-pass transfer and the signs well above rounding.
+LuminanceReliefOptions strong() {
+  LuminanceReliefOptions o;
+  o.strength = 4.0;
+  return o;
+}
+
 constexpr double kPi = std::numbers::pi;
 
 // Grey image (R = G = B, so luma = the value: the Rec. 709 weights sum to 1).
@@ -84,7 +92,7 @@ TEST(LuminanceRelief, FlatColourIsFlat) {
 TEST(LuminanceRelief, SinusoidSlopeMatchesTheBandPassTransfer) {
   const int size = 96;
   const double omega = 2.0 * kPi / 16.0, amp = 0.4;
-  const LuminanceReliefOptions o;
+  const LuminanceReliefOptions o = strong();
   const double transfer = std::exp(-0.5 * omega * omega * o.sigma_fine * o.sigma_fine) -
                           std::exp(-0.5 * omega * omega * o.sigma_coarse * o.sigma_coarse);
   const double central = std::sin(omega) / omega;
@@ -126,7 +134,7 @@ TEST(LuminanceRelief, BrightDiscIsABump) {
   const Image rgb = grey_image(size, size, [&](int y, int x) {
     return std::hypot(y + 0.5 - c, x + 0.5 - c) <= r ? 0.9 : 0.2;
   });
-  const Image n = LuminanceReliefPredictor().predict(rgb, fg);
+  const Image n = LuminanceReliefPredictor(strong()).predict(rgb, fg);
   expect_unit_and_finite(n, fg);
   const int ic = static_cast<int>(c), ir = static_cast<int>(r);
   // Right rim: the surface falls to the right → n_x > 0; left rim n_x < 0.
@@ -190,7 +198,7 @@ TEST(LuminanceRelief, RealTextureGivesFiniteUnitRelief) {
   const Image texture = read_image(std::string(E3D_EXAMPLES_DIR) + "/spot/spot_texture.png");
   const Image fg = disc_mask(texture.height(), texture.width(), 0.5 * texture.height(),
                              0.5 * texture.width(), 0.45 * texture.width());
-  const Image n = LuminanceReliefPredictor().predict(texture, fg);  // RGB or RGBA accepted
+  const Image n = LuminanceReliefPredictor(strong()).predict(texture, fg);  // RGB or RGBA accepted
   expect_unit_and_finite(n, fg);
   std::size_t tilted = 0;
   for (std::size_t i = 0; i < n.pixel_count(); ++i) tilted += n.data()[3 * i + 2] < 0.98f ? 1 : 0;

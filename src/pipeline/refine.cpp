@@ -312,8 +312,10 @@ void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewReco
       }
       if (w.did_geometry) {
         write_image(dir.normals_pred(), normals_to_color(w.pred, w.g.foreground));
-        write_image(dir.normals_base(), normals_to_color(w.base_n, w.g.foreground));
-        write_image(dir.normals_blend(), normals_to_color(w.blend, w.g.foreground));
+        if (!w.blend.empty()) {  // the Poisson fusion's
+          write_image(dir.normals_base(), normals_to_color(w.base_n, w.g.foreground));
+          write_image(dir.normals_blend(), normals_to_color(w.blend, w.g.foreground));
+        }
         if (!w.depth_out.empty()) write_image(dir.depth(), w.depth_out, BitDepth::kFloat);
         if (!w.filter.empty()) write_image(dir.filter_mask(), w.filter);
         if (!w.region.empty()) {

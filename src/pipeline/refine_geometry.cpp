@@ -40,22 +40,23 @@ void mesh_changed(Loop& loop, ViewWork& w, int order) {
 
 }  // namespace
 
-// Predicted normals → L0 base → blend (the run directory shows both); then, for the Poisson fusion,
-// regularized BiNI on the blend → filter → patch. The displacement fusion reads the prediction
+// Predicted normals; then, for the Poisson fusion, L0 base → blend (the run directory shows both)
+// → regularized BiNI on the blend → filter → patch. The displacement fusion reads the prediction
 // itself (displace below).
 void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   const RefineConfig& config = loop.config;
   const GBuffer& g = w.g;
   auto t0 = Clock::now();
   w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
-  w.base_n = l0_smooth_normals(g.normal, g.foreground, config.geometry.l0);
-  const NormalBlendOptions& nb = config.geometry.blend;
-  w.blend = blend_normals(w.base_n, w.pred, &g.foreground, nb);
   if (displacement_fusion(config)) {
+    // No L0 base and no blend: the displacement reads the prediction itself, and L0 smoothing
+    // alone took 2.8–3.8 s of a 1024² view (bench_displacement).
     rec.seconds["normals"] = seconds_since(t0);
     w.did_geometry = true;
     return;
   }
+  w.base_n = l0_smooth_normals(g.normal, g.foreground, config.geometry.l0);
+  w.blend = blend_normals(w.base_n, w.pred, &g.foreground, config.geometry.blend);
   rec.seconds["normals"] = seconds_since(t0);
 
   t0 = Clock::now();

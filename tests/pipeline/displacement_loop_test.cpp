@@ -73,10 +73,11 @@ TEST(DisplacementLoop, FullRefineKeepsTheInputsUvChartsAndTextureSize) {
   for (const RefineViewRecord& v : r.views) {
     moved += v.vertices_moved;
     if (v.type != RefineType::kSignificant && v.type != RefineType::kMinor) continue;
-    for (const char* name :
-         {"normals_pred.png", "normals_blend.png", "change_region.png", "delta_depth.exr"}) {
+    for (const char* name : {"normals_pred.png", "change_region.png", "delta_depth.exr"}) {
       EXPECT_TRUE(fs::exists(dir / v.folder / name)) << v.folder << "/" << name;
     }
+    // The displacement reads the prediction itself: no L0 base or blend is made or written.
+    EXPECT_FALSE(fs::exists(dir / v.folder / "normals_blend.png")) << v.folder;
     if (v.vertices_moved > 0) {
       EXPECT_TRUE(fs::exists(dir / v.folder / "mesh.ply")) << v.folder;
     }

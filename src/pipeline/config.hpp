@@ -90,6 +90,10 @@ struct RefineConfig {
     // displacement (default): residual displacement of the views' changes only
     // (geometry/displacement.hpp); poisson: the paper's whole-mesh screened Poisson.
     std::string method = "displacement";
+    // Detail normals (the built-in relief) are relief on the mesh's faces ("faces": a flat relief
+    // changes nothing) or on the surface its shading normals show ("shading": the facets of a
+    // coarse mesh go too; bench/RESULTS.md has both on spot).
+    std::string detail_surface = "faces";
     DisplacementOptions displacement;
     FusionOptions poisson;  // the loop sets its seed per view and one thread (refine.cpp)
   } fusion;

@@ -418,6 +418,11 @@ std::vector<Entry> make_entries() {
       {"displacement", "poisson"},
       "displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the "
       "paper's whole-mesh screened Poisson (the keys below it)"));
+  t.push_back(choice_entry(
+      "fusion.detail_surface", [](Config & c) -> auto& { return c.fusion.detail_surface; },
+      {"faces", "shading"},
+      "displacement: the built-in relief is added to the mesh's faces (a flat relief changes "
+      "nothing) or to the surface its shading normals show (removes facets too)"));
   t.push_back(float_entry(
       "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.displacement.min_cosine; },
       0.0, 1.0, "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));

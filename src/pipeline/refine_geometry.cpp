@@ -2,6 +2,8 @@
 // the two fusions; refine.cpp sequences them.
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+
 #include "geometry/bini.hpp"
 #include "geometry/fusion.hpp"
 #include "geometry/l0_smoothing.hpp"
@@ -26,6 +28,28 @@ Image kept_mask(const Image& mask, const Image& foreground) {
 Image flat_normals(int h, int w) {
   Image out(h, w, 3, 0.0f);
   for (std::size_t i = 2; i < out.data().size(); i += 3) out.data()[i] = 1.0f;
+  return out;
+}
+
+// fusion.detail_surface "shading": the detail normals `d` as relief on the surface the render's
+// shading normals n_r show, not on its faces: per foreground pixel the normal whose depth slopes
+// are s(n_r) + s(d) (n_z clamped below at min_z as in the residual), (0, 0, 1) elsewhere.
+Image relief_on_shading(const GBuffer& g, const Image& d, double min_z) {
+  Image out(d.height(), d.width(), 3, 0.0f);
+  for (std::size_t i = 0; i < out.pixel_count(); ++i) {
+    float* o = out.data().data() + 3 * i;
+    if (!(g.foreground.data()[i] > 0.5f)) {
+      o[2] = 1.0f;
+      continue;
+    }
+    const float* r = g.normal.data().data() + 3 * i;
+    const float* p = d.data().data() + 3 * i;
+    const double rz = std::max(double{r[2]}, min_z);
+    const double pz = std::max(double{p[2]}, min_z);
+    const Eigen::Vector3d n =
+        Eigen::Vector3d(r[0] / rz + p[0] / pz, r[1] / rz + p[1] / pz, 1.0).normalized();
+    for (int k = 0; k < 3; ++k) o[k] = static_cast<float>(n[k]);
+  }
   return out;
 }
 
@@ -102,7 +126,12 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   // 54% / 49% with this; the built-in full refine at 256 px went from 17.18 dB and 28× the LQ's
   // Chamfer to 20.46 dB and 1.004× (bench/RESULTS.md).
   dv.target_normals = w.pred;
-  if (loop.backend->normals_kind() == NormalsKind::kDetail) {
+  if (loop.backend->normals_kind() == NormalsKind::kDetail &&
+      loop.config.fusion.detail_surface == "shading") {
+    dv.target_normals =
+        relief_on_shading(w.g, w.pred, loop.config.fusion.displacement.min_normal_z);
+    dv.null_normals = w.geometric_n;
+  } else if (loop.backend->normals_kind() == NormalsKind::kDetail) {
     dv.null_normals = flat_normals(w.pred.height(), w.pred.width());
   } else {
     dv.null_normals = w.geometric_n;

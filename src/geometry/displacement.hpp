@@ -11,7 +11,8 @@
 //
 // Steps of displace_view, with the names of DisplacementStats' timings:
 //   region     R and φ (change_region), g = s(target) − s(null) on R (residual_gradients)
-//   solve      Δz on R, Δz = 0 off R (integrate_residual)
+//   solve      Δz on R (integrate_residual): R's border free and the input's vertices anchoring
+//              Δz (free_boundary, anchor_weight), or Δz = 0 around R
 //   subdivide  faces hit by pixels of R where |g| or |Δz| > epsilon, split until their projected
 //              edges are ≤ max_edge_pixels (subdivide_in_view, capped at max_faces)
 //   move       each welded vertex (geometry/mesh_topology.hpp) whose pixel lies in R and that the

@@ -401,6 +401,11 @@ ResidualSolveResult integrate_residual(const ResidualGradients& g, const Image& 
       !single_channel_of(g.v, h, w)) {
     throw InputError("integrate_residual: g.u, g.v and the region must be H×W×1 of one size");
   }
+  if (options.free_boundary && !(options.lambda > 0.0)) {
+    throw InputError(
+        "integrate_residual: a free boundary needs λ > 0 (otherwise a part of the region without "
+        "an anchor leaves Δz's constant undetermined)");
+  }
   if (anchor_weight != nullptr && !single_channel_of(*anchor_weight, h, w)) {
     throw InputError("integrate_residual: the anchor weights must be H×W×1 of the region's size");
   }

@@ -64,17 +64,20 @@ struct ResidualSolveResult {
   double relative_residual = 0.0;  // ‖b − A Δz‖ / ‖b‖ at the end (0 when b = 0)
 };
 
-// Solves, over the pixels i of `region` (H×W×1, > 0.5) with Δz = 0 on every other pixel,
-//     min Σ_{edges (i, j)} (Δz_j − Δz_i − t_ij)² + λ Σ_{i ∈ R} Δz_i²,
+// Solves, over the pixels i of `region` (H×W×1, > 0.5),
+//     min Σ_{edges (i, j)} (Δz_j − Δz_i − t_ij)² + Σ_{i ∈ R} (λ + a_i) Δz_i²,
 //     t_ij = ½ (g_i + g_j)   (g.u for horizontal edges i → right j, g.v for i → below j)
-// over the 4-neighbour edges with at least one end in R (g is 0 outside R). This is BiNI's energy
-// (geometry/bini.hpp, unscaled form) with all bilateral weights at ½ (its first outer iteration),
-// on the residual g instead of the normals' slopes, with the prior 0 and a Dirichlet boundary.
-// Why not the bilateral reweighting: its job is to let depth jump at discontinuities, and R
-// excludes those by construction; the quadratic energy is linear in g, so a zero right-hand side
-// gives Δz = 0 exactly (CG starting at 0 stops before its first step) and one solve suffices
-// (BiNI needs 7–65 on the maps of bench/RESULTS.md). The Dirichlet boundary makes the system
-// positive definite, so no gauge.
+// with a_i the optional `anchor_weight` image (H×W×1, finite, ≥ 0; none: 0). With the fixed
+// boundary (options.free_boundary false) Δz = 0 on every other pixel and the edges are those with
+// at least one end in R (g is 0 outside R); with the free one only the edges with both ends in R,
+// so Δz at R's border follows the gradients and λ and the anchors set the constant they leave
+// open (λ must be > 0 then: a part of R without an anchor would be singular). This is BiNI's
+// energy (geometry/bini.hpp, unscaled form) with all bilateral weights at ½ (its first outer
+// iteration), on the residual g instead of the normals' slopes, with the prior 0. Why not the
+// bilateral reweighting: its job is to let depth jump at discontinuities, and R excludes those by
+// construction; the quadratic energy is linear in g, so a zero right-hand side gives Δz = 0
+// exactly (CG starting at 0 stops before its first step) and one solve suffices (BiNI needs 7–65
+// on the maps of bench/RESULTS.md).
 //
 // Solver: CG preconditioned with a V-cycle of unsmoothed-aggregation multigrid on the region's
 // bounding box (2×2 aggregates, Galerkin coarse operators, damped Jacobi, coarse corrections

@@ -79,6 +79,46 @@ TEST(ResidualIntegration, RecoversAnalyticBump) {
   EXPECT_GT(d.delta.at(52, 40), 0.0f);
 }
 
+// A change that does not vanish at the region's border: Δz = 0.05 (x − 70.5) + 0.03 (y − 30.5) +
+// the bump above. The fixed boundary cannot give it (it forces 0 around R); the free boundary with
+// one anchor at the pixel where Δz is 0 (x 70, y 30: the bump is below 1e-8 there) gives it back,
+// to second order. Without λ a free boundary is refused.
+TEST(ResidualIntegration, FreeBoundaryWithAnAnchorRecoversAChangeThatIsNotZeroAtTheBorder) {
+  const int n = 96;
+  const auto f = [](double x, double y) {
+    return 0.05 * (x - 70.5) + 0.03 * (y - 30.5) +
+           6.0 * std::exp(-((x - 40) * (x - 40) / 98.0 + (y - 52) * (y - 52) / 50.0));
+  };
+  const Image region = disc(n, n, 48, 48, 44);
+  ResidualGradients g = gradients_of(n, n, f);
+  for (int y = 0; y < n; ++y) {
+    for (int x = 0; x < n; ++x) {
+      if (region.at(y, x) == 0.0f) g.u.at(y, x) = g.v.at(y, x) = 0.0f;
+    }
+  }
+  Image anchors(n, n, 1, 0.0f);
+  anchors.at(30, 70) = 1000.0f;
+  ResidualSolveOptions free;
+  free.free_boundary = true;
+  free.lambda = 1e-7;
+  free.cg_tolerance = 1e-8;
+  const ResidualSolveResult r = integrate_residual(g, region, free, &anchors);
+  const ResidualSolveResult fixed = integrate_residual(g, region);
+  double worst = 0.0, worst_fixed = 0.0;
+  for (int y = 0; y < n; ++y) {
+    for (int x = 0; x < n; ++x) {
+      if (region.at(y, x) == 0.0f) continue;
+      worst = std::max(worst, std::abs(r.delta.at(y, x) - f(x + 0.5, y + 0.5)));
+      worst_fixed = std::max(worst_fixed, std::abs(fixed.delta.at(y, x) - f(x + 0.5, y + 0.5)));
+    }
+  }
+  EXPECT_LT(worst, 0.1) << "against a change of " << f(4.5, 48.5) << " px at the border";
+  EXPECT_GT(worst_fixed, 1.0) << "the fixed boundary forces 0 where the change is not";
+  ResidualSolveOptions no_lambda = free;
+  no_lambda.lambda = 0.0;
+  EXPECT_THROW((void)integrate_residual(g, region, no_lambda, &anchors), InputError);
+}
+
 TEST(ResidualIntegration, ZeroRightHandSideIsExactlyZero) {
   const Image region = disc(64, 64, 32, 32, 30);
   const ResidualGradients g{Image(64, 64, 1, 0.0f), Image(64, 64, 1, 0.0f)};

@@ -215,31 +215,41 @@ struct VertexView {
   int pixel = -1;  // y·W + x of the pixel containing it when that pixel is in R and it is seen
 };
 
+// The pixel y·W + x that contains the view-space point q (rot · (p − centre)) when it lies in
+// `region` and the render sees it there: its depth within depth_tolerance_pixels plus the render's
+// depth slope at that pixel, in pixels. −1 otherwise.
+int seen_pixel(const GBuffer& render, const Image& region, const Eigen::Vector3d& q,
+               const DisplacementOptions& options) {
+  const int w = render.camera.width;
+  const int h = render.camera.height;
+  const double ps = pixel_size(render.camera);
+  const int ix = static_cast<int>(std::floor(0.5 * w + q.x() / ps));
+  const int iy = static_cast<int>(std::floor(0.5 * h - q.y() / ps));
+  if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.at(iy, ix) > 0.5f)) return -1;
+  const float* nr = render.normal.pixel(iy, ix);
+  const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
+                       std::max(double{nr[2]}, options.min_normal_z);
+  const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
+  if (!(std::abs(-q.z() - render.depth.at(iy, ix)) <= tolerance)) return -1;
+  return iy * w + ix;
+}
+
 // The anchors of the solve: anchor_weight at the pixel of each input position (index below
 // `input_positions`) that lies in R and that the render sees there (its depth within one pixel
 // plus the render's slope of the rendered depth, as for moving vertices below); 0 elsewhere.
 Image anchor_image(const Mesh& mesh, std::size_t input_positions, const GBuffer& render,
                    const Image& region, const DisplacementOptions& options) {
   const Camera& camera = render.camera;
-  const int h = camera.height;
-  const int w = camera.width;
-  const double ps = pixel_size(camera);
-  Image out(h, w, 1, 0.0f);
+  Image out(camera.height, camera.width, 1, 0.0f);
   if (!(options.anchor_weight > 0.0)) return out;
   const Eigen::Matrix3d rot = view_rotation(camera);
   const Eigen::Vector3d centre = camera_position(camera);
   const std::size_t n = std::min(input_positions, mesh.positions.size());
   for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d q = rot * (mesh.positions[i].cast<double>() - centre);
-    const int ix = static_cast<int>(std::floor(0.5 * w + q.x() / ps));
-    const int iy = static_cast<int>(std::floor(0.5 * h - q.y() / ps));
-    if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.at(iy, ix) > 0.5f)) continue;
-    const float* nr = render.normal.pixel(iy, ix);
-    const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
-                         std::max(double{nr[2]}, options.min_normal_z);
-    const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
-    if (!(std::abs(-q.z() - render.depth.at(iy, ix)) <= tolerance)) continue;
-    out.at(iy, ix) = static_cast<float>(options.anchor_weight);
+    const int pixel =
+        seen_pixel(render, region, rot * (mesh.positions[i].cast<double>() - centre), options);
+    if (pixel >= 0)
+      out.data()[static_cast<std::size_t>(pixel)] = static_cast<float>(options.anchor_weight);
   }
   return out;
 }
@@ -452,14 +462,10 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
     o.depth = -q.z();
     const Eigen::Vector3d qf =
         rot * (flat[static_cast<std::size_t>(rep[v])].cast<double>() - centre);
-    const int ix = static_cast<int>(std::floor(0.5 * w + qf.x() / ps));
-    const int iy = static_cast<int>(std::floor(0.5 * h - qf.y() / ps));
-    if (ix < 0 || iy < 0 || ix >= w || iy >= h || !(region.mask.at(iy, ix) > 0.5f)) continue;
-    const float* nr = render.normal.pixel(iy, ix);
-    const double slope = std::sqrt(double{nr[0]} * nr[0] + double{nr[1]} * nr[1]) /
-                         std::max(double{nr[2]}, options.min_normal_z);
-    const double tolerance = (options.depth_tolerance_pixels + slope) * ps;
-    if (!(std::abs(-qf.z() - render.depth.at(iy, ix)) <= tolerance)) continue;
+    const int pixel = seen_pixel(render, region.mask, qf, options);
+    if (pixel < 0) continue;
+    const int iy = pixel / w;
+    const int ix = pixel % w;
     const double len = normal_sum[v].norm();
     if (!(len > 0.0)) continue;
     const Eigen::Vector3d nv = normal_sum[v] / len;

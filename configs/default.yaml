@@ -100,6 +100,8 @@ texture:
   cos_high: 1  # float: projection weight smoothstep upper edge (1)
   unrefined_weight: 1e-08  # float: weight factor of views not refined yet (1e-8)
   depth_tolerance_pixels: 2  # float: projection occlusion tolerance in pixels of the view
+  residual: true  # bool: over a textured mesh the refined views add their change to its texture (false: their colours replace it)
+  residual_floor: 0.00196078431372549  # float: a pixel's colour change below this counts as none (1/510: half an 8-bit step)
 
 export:
   keep_uvs: true  # bool: displacement fusion: export the input's UV layout and materials, textures re-baked at their sizes (false: a new atlas)

@@ -497,6 +497,13 @@ std::vector<Entry> make_entries() {
       "texture.depth_tolerance_pixels",
       [](Config & c) -> auto& { return c.texture.depth_tolerance_pixels; }, 0.0, 1e4,
       "projection occlusion tolerance in pixels of the view"));
+  t.push_back(bool_entry(
+      "texture.residual", [](Config & c) -> auto& { return c.texture.residual; },
+      "over a textured mesh the refined views add their change to its texture (false: their "
+      "colours replace it)"));
+  t.push_back(float_entry(
+      "texture.residual_floor", [](Config & c) -> auto& { return c.texture.residual_floor; }, 0.0,
+      1.0, "a pixel's colour change below this counts as none (1/510: half an 8-bit step)"));
   // ---- export (DESIGN.md section 7)
   t.push_back(bool_entry(
       "export.keep_uvs", [](Config & c) -> auto& { return c.output.keep_uvs; },

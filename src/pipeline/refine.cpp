@@ -154,14 +154,32 @@ void seed_projection(Loop& loop) {
     RenderOptions ro;
     ro.supersample = true;
     const GBuffer g = loop.renderer->render(cam, ro);
-    loop.projection.add_view({cam, g.color, g.depth, false});
+    loop.projection.add_view({cam, g.color, g.depth, false, {}});
     loop.projection_cameras.push_back(cam);
   }
 }
 
+// Whether the refined views change the mesh's own colour (the residual blend of
+// texture/projection_texture.hpp) rather than replace it: texture.residual, on a mesh whose
+// colour is its texture (UVs, no vertex colours).
+bool residual_colour(const RefineConfig& config, const Mesh& mesh) {
+  return config.texture.residual && mesh.has_uvs() && !mesh.has_colors();
+}
+
+// The residual blend's null for a view: the current mesh's own colour at `cam`, rendered as the
+// loop renders its views (supersampled). Its depth layer is the plain render's (depth is one
+// sample per pixel, with or without supersampling).
+GBuffer own_colour_render(const Loop& loop, const Camera& cam) {
+  RenderOptions ro;
+  ro.supersample = true;
+  return loop.renderer->render(cam, ro);
+}
+
 // The view's refined image replaces the projection view of the same camera (a main view seeded
-// by seed_projection), or is added as a new one.
-void project_refined(Loop& loop, const Camera& cam, const Image& refined, const Image& depth) {
+// by seed_projection), or is added as a new one, with `base` (empty or the own colour it was
+// refined from; see residual_colour).
+void project_refined(Loop& loop, const Camera& cam, const Image& refined, const Image& depth,
+                     Image base) {
   const auto same_camera = [&](const Camera& c) {
     return c.width == cam.width && c.height == cam.height &&
            std::abs(c.yaw_deg - cam.yaw_deg) < 1e-9 && std::abs(c.pitch_deg - cam.pitch_deg) < 1e-9;
@@ -171,19 +189,28 @@ void project_refined(Loop& loop, const Camera& cam, const Image& refined, const 
     if (same_camera(loop.projection_cameras[j])) index = static_cast<int>(j);
   }
   if (index < 0) {
-    loop.projection.add_view({cam, refined, depth, true});
+    loop.projection.add_view({cam, refined, depth, true, std::move(base)});
     loop.projection_cameras.push_back(cam);
   } else {
-    loop.projection.set_image(index, refined, true);
+    loop.projection.set_image(index, refined, true, std::move(base));
   }
 }
 
 // The surface moved: every projection view's depth map (the occlusion test of the projection) is
-// re-rendered from the current mesh.
+// re-rendered from the current mesh, and so is the base of every refined view that has one (the
+// own colour moved with the surface), from the same render.
 void rerender_projection_depths(Loop& loop) {
+  const bool residual = residual_colour(loop.config, loop.current);
   for (std::size_t j = 0; j < loop.projection_cameras.size(); ++j) {
-    loop.projection.set_depth(static_cast<int>(j),
-                              loop.renderer->render(loop.projection_cameras[j]).depth);
+    const int index = static_cast<int>(j);
+    const ProjectionView& view = loop.projection.views()[j];
+    if (view.refined && (residual || !view.base.empty())) {
+      GBuffer g = own_colour_render(loop, loop.projection_cameras[j]);
+      loop.projection.set_depth(index, std::move(g.depth));
+      loop.projection.set_base(index, residual ? std::move(g.color) : Image());
+    } else {
+      loop.projection.set_depth(index, loop.renderer->render(loop.projection_cameras[j]).depth);
+    }
   }
 }
 
@@ -213,8 +240,16 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   for (const CheckpointView& v : checkpoint.views) {
     if (v.record.type == RefineType::kSkip) continue;
     const Image refined = read_raw_image(folder(v).refined_raw());
-    Image depth = loop.renderer->render(v.camera).depth;
-    project_refined(loop, v.camera, refined, depth);
+    Image depth;
+    Image base;
+    if (residual_colour(loop.config, loop.current)) {
+      GBuffer g = own_colour_render(loop, v.camera);
+      depth = std::move(g.depth);
+      base = std::move(g.color);
+    } else {
+      depth = loop.renderer->render(v.camera).depth;
+    }
+    project_refined(loop, v.camera, refined, depth, std::move(base));
     if (v.record.order <= checkpoint.last_fusion_order) {
       loop.planner->mark_refined(v.camera);
     } else {
@@ -363,9 +398,12 @@ bool run_view(Loop& loop) {
   if (!loop.current.has_uvs() && !loop.current.has_colors()) {
     ro.surface_color = &loop.projection;
   } else if (loop.current.has_uvs() && loop.checkpoint.refined_count > 0) {
-    // M_i's colour is the projection of the refined views (DESIGN.md section 7), over the mesh's
-    // own texture where no refined view has seen it.
-    ro.surface_color = &loop.refined_projection;
+    // M_i's colour is the projection of the refined views (DESIGN.md section 7) over the mesh's
+    // own texture: by default the change they make to it (residual_colour), else their colours
+    // where they see it.
+    ro.surface_color = residual_colour(loop.config, loop.current)
+                           ? static_cast<const SurfaceColorSource*>(&loop.residual_projection)
+                           : &loop.refined_projection;
     ro.surface_color_over_texture = true;
   }
   w.g = loop.renderer->render(w.camera, ro);
@@ -419,7 +457,13 @@ bool run_view(Loop& loop) {
 
   // ---- Projection texture and planner.
   t0 = Clock::now();
-  project_refined(loop, w.camera, w.refined, w.g.depth);
+  // The residual blend's null: the render before this view, when it showed the own colour alone
+  // (no refined view yet), else a render of it; a fused view's is re-rendered below.
+  Image base;
+  if (residual_colour(loop.config, loop.current) && !w.fused) {
+    base = loop.checkpoint.refined_count == 0 ? w.g.color : own_colour_render(loop, w.camera).color;
+  }
+  project_refined(loop, w.camera, w.refined, w.g.depth, std::move(base));
   loop.planner->mark_refined(w.camera, w.g.depth);
   if (w.fused) {
     // The planner's visibility maps too are re-rendered from the fused mesh.
@@ -440,6 +484,13 @@ bool run_view(Loop& loop) {
   return true;
 }
 
+// What bake_into_input_uvs bakes into `mesh`'s own textures: the residual blend's change of them
+// (residual_colour), or the projection's colours.
+const SurfaceColorSource& exported_colour(const Loop& loop, const Mesh& mesh) {
+  if (residual_colour(loop.config, mesh)) return loop.residual_projection;
+  return loop.projection;
+}
+
 // Export (decimate, atlas, bake, pad) in the input's frame.
 Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit,
                   ExportStats* stats) {
@@ -450,7 +501,7 @@ Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit
     // Texture-only (or no view changed the geometry): keep the input's UVs, topology and
     // materials, re-baking their textures from the projection.
     BakeOptions bo = eo.bake;
-    Mesh out = bake_into_input_uvs(loop.base, loop.projection, bo, &stats->bake);
+    Mesh out = bake_into_input_uvs(loop.base, exported_colour(loop, loop.base), bo, &stats->bake);
     // The input's own positions, not the round trip through the normalization: with its UVs
     // and faces, the output's geometry buffers are then the input's, byte for byte.
     out.positions = input.positions;
@@ -470,7 +521,7 @@ Mesh export_model(const Loop& loop, const Mesh& input, const Similarity& to_unit
     if (!m.has_normals()) compute_vertex_normals(m);  // as make_export_mesh does
     stats->seconds_decimate = seconds_since(t0);
     stats->faces = static_cast<std::int64_t>(m.faces.size());
-    Mesh out = bake_into_input_uvs(m, loop.projection, eo.bake, &stats->bake);
+    Mesh out = bake_into_input_uvs(m, exported_colour(loop, loop.current), eo.bake, &stats->bake);
     apply_similarity(out, to_original);
     stats->seconds_total = seconds_since(t0);
     return out;

@@ -49,7 +49,8 @@ struct Loop {
         resolution(c.run.resolution),
         geometry(!c.run.texture_only),
         projection(c.texture),
-        refined_projection(projection) {}
+        refined_projection(projection),
+        residual_projection(projection) {}
 
   const RefineConfig& config;
   const RunDirectory& run;
@@ -61,7 +62,8 @@ struct Loop {
   std::shared_ptr<const MeshRenderer> renderer;  // of `current`
   std::optional<ViewPlanner> planner;
   ProjectionTexture projection;
-  RefinedProjection refined_projection;  // of `projection`: shown over a textured mesh
+  RefinedProjection refined_projection;    // of `projection`: shown over a textured mesh
+  ResidualProjection residual_projection;  // of `projection`: added to a textured mesh's colour
   std::vector<Camera> projection_cameras;
   std::vector<Mesh> patches;
   std::vector<Camera> patch_cameras;

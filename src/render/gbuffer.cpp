@@ -80,9 +80,12 @@ void MeshRenderer::render(const Camera& camera, GBuffer& out, const RenderOption
   out.camera = camera;
 
   const RayFrame frame(camera);
+  // A residual source always needs the mesh's own colour (surface_color.hpp).
+  const bool residual = options.surface_color != nullptr && options.surface_color->residual();
   const SurfaceColorSource* source =
-      impl_->has_uvs && !options.surface_color_over_texture ? nullptr : options.surface_color;
-  const bool over_texture = impl_->has_uvs && source != nullptr;
+      impl_->has_uvs && !options.surface_color_over_texture && !residual ? nullptr
+                                                                          : options.surface_color;
+  const bool over_texture = source != nullptr && (impl_->has_uvs || residual);
   const int tiles_x = (w + kTile - 1) / kTile;
   const int tiles = tiles_x * ((h + kTile - 1) / kTile);
   // A surface-colour source may throw (or std::bad_alloc in the batch); an exception may not

@@ -50,7 +50,8 @@ struct RenderOptions {
   // Also for a mesh with UVs: each hit takes the source's colour where the source has one
   // (alpha > 0) and the mesh's own colour (texture × factor) where it has none — a textured mesh
   // shown with the refined views projected over it (the refinement loop's displaced meshes keep
-  // the input's UVs).
+  // the input's UVs). A residual source (surface_color.hpp) is always shown over the mesh's own
+  // colour, with or without UVs and this flag: clamp(own + its RGB) where it has one.
   bool surface_color_over_texture = false;
 };
 

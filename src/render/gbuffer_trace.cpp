@@ -31,8 +31,9 @@ using gbuffer_detail::RayFrame;
 // The hits of one tile whose colour comes from a SurfaceColorSource: gathered while the tile is
 // cast, coloured by one colors() call (a virtual call per pixel would cost more than the lookup of
 // a textured mesh), then written out. `pixel` is the tile-local index (y − y0)·kTile + (x − x0).
-// With a fallback (RenderOptions::surface_color_over_texture on a mesh with UVs), each hit also
-// carries the mesh's own colour, which it keeps where the source has none (alpha 0).
+// With a fallback (RenderOptions::surface_color_over_texture on a mesh with UVs, or a residual
+// source on any mesh), each hit also carries the mesh's own colour, which it keeps where the
+// source has none (alpha 0); a residual source's colour is added to it.
 struct SurfaceBatch {
   std::vector<Eigen::Vector3f> points;
   std::vector<Eigen::Vector3f> normals;
@@ -57,6 +58,18 @@ struct SurfaceBatch {
   void shade(const SurfaceColorSource& source) {
     colors.resize(points.size());
     source.colors(points, normals, colors);
+    if (source.residual()) {
+      // own + change where the source has one (surface_color.hpp), the own colour bit for bit
+      // where it has none.
+      for (std::size_t i = 0; i < fallback.size(); ++i) {
+        Eigen::Vector4f c = fallback[i];
+        if (colors[i][3] > 0.0f) {
+          for (int k = 0; k < 3; ++k) c[k] = std::clamp(c[k] + colors[i][k], 0.0f, 1.0f);
+        }
+        colors[i] = c;
+      }
+      return;
+    }
     for (std::size_t i = 0; i < fallback.size(); ++i) {
       if (!(colors[i][3] > 0.0f)) colors[i] = fallback[i];
     }

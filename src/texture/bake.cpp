@@ -104,6 +104,19 @@ CornerNormals corner_normals(const Mesh& mesh) {
   return {std::move(bare.normals), std::move(bare.normal_faces)};
 }
 
+// A residual bake's texel (bake.hpp): the own texel (white for an untextured material; a grey
+// texture's one channel for all three) plus the change the source saw there, divided by the
+// factor the renderer multiplies it with; the own texel bit for bit where the source saw none
+// (alpha 0) or the factor is 0.
+void own_plus_change(const Image* own, int y, int x, const float change[4],
+                     const Eigen::Vector4f& factor, float out[3]) {
+  for (int c = 0; c < 3; ++c) {
+    out[c] = own == nullptr ? 1.0f : own->at(y, x, own->channels() >= 3 ? c : 0);
+    const float k = factor[c];
+    if (change[3] > 0.0f && k > 1e-6f) out[c] = std::clamp(out[c] + change[c] / k, 0.0f, 1.0f);
+  }
+}
+
 // The whole bake of one target: rasterize and colour, fill the unseen texels (in-region dilation,
 // then mesh adjacency, then nearest anywhere), pad.
 Image bake_target(const Mesh& mesh, const CornerNormals& normals, const BakeTarget& target,
@@ -182,6 +195,11 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
     faces_of[static_cast<std::size_t>(m)].push_back(static_cast<int>(f));
   }
   const CornerNormals normals = corner_normals(mesh);
+  // A residual source's change is baked as it is (no fill: an unseen texel keeps its colour) and
+  // added to the texels below.
+  const bool residual = source.residual();
+  BakeOptions bake_options = options;
+  if (residual) bake_options.fill_unseen = false;
   BakeStats s;
   for (std::size_t m = 0; m < out.materials.size(); ++m) {
     if (faces_of[m].empty()) continue;
@@ -193,7 +211,7 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
     target.height = old != nullptr ? old->height() : options.resolution;
     target.wrap = {true, material.wrap_u, material.wrap_v};
     target.faces = std::move(faces_of[m]);
-    const Image baked = bake_target(mesh, normals, target, source, options, s);
+    const Image baked = bake_target(mesh, normals, target, source, bake_options, s);
 
     // The renderer shows texel × factor, and the source gives that product: divide the factor
     // out so that the material (kept as it is) shows the baked colour. Colour only: an RGBA
@@ -204,9 +222,13 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
       for (int x = 0; x < target.width; ++x) {
         const float* b = baked.pixel(y, x);
         float* t = texture->pixel(y, x);
-        for (int c = 0; c < 3; ++c) {
-          const float k = material.base_color_factor[c];
-          t[c] = k > 1e-6f ? std::clamp(b[c] / k, 0.0f, 1.0f) : 0.0f;
+        if (residual) {
+          own_plus_change(old, y, x, b, material.base_color_factor, t);
+        } else {
+          for (int c = 0; c < 3; ++c) {
+            const float k = material.base_color_factor[c];
+            t[c] = k > 1e-6f ? std::clamp(b[c] / k, 0.0f, 1.0f) : 0.0f;
+          }
         }
         if (channels == 4) t[3] = old->at(y, x, 3);
       }

@@ -71,7 +71,12 @@ struct BakeStats {
 // textures become RGB. Returns a copy of `mesh` whose positions, faces, uvs, uv_faces, normals,
 // normal_faces, face_materials and materials' other fields are untouched (byte-identical); only
 // base-colour textures are replaced (new Images; a texture shared by two materials becomes two).
-// A mesh without materials gets one, "baked". Throws InputError as bake_texture does, for a
+// A mesh without materials gets one, "baked".
+// With a residual source (render/surface_color.hpp) the texture keeps its texels and the source's
+// change is added: texel + Δ / factor (clamped to [0, 1]; an untextured material counts as a white
+// texture) where the source has one, the texel unchanged where it has none (no fill of unseen
+// texels; the padding passes carry Δ into the gutter). A residual of 0 everywhere returns every
+// texture's colour channels bit for bit. Throws InputError as bake_texture does, for a
 // material index out of range, and for UVs that tile a texture more than 64 times over.
 [[nodiscard]] Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
                                        const BakeOptions& options = {}, BakeStats* stats = nullptr);

@@ -90,17 +90,19 @@ void catmull_rom_weights(float t, float w[4]) {
 // with the point's tangent plane (the bilinear rule of the header, per tap); otherwise — near a
 // silhouette, an occluder or the image border — keeps the bilinear colour. Clamped to [0, 1]
 // (the cubic overshoots at steps).
-void ProjectionTexture::catmull_rom(const ProjectionView& view, const Frame& fr, float ax, float ay,
-                                    int x0, int y0, float z, float gx, float gy, float rgb[3]) {
-  const int width = view.camera.width;
-  const int height = view.camera.height;
+// A residual (delta) image is not clamped to [0, 1] but to [−1, 1], the range of a change.
+void ProjectionTexture::catmull_rom(const Image& view_image, const Image& view_depth,
+                                    const Frame& fr, float ax, float ay, int x0, int y0, float z,
+                                    float gx, float gy, bool residual, float rgb[3]) {
+  const int width = view_image.width();
+  const int height = view_image.height();
   if (x0 < 1 || y0 < 1 || x0 + 2 >= width || y0 + 2 >= height) return;
   float wx[4];
   float wy[4];
   catmull_rom_weights(ax, wx);
   catmull_rom_weights(ay, wy);
-  const float* image = view.image.data().data();
-  const float* depth = view.depth.data().data();
+  const float* image = view_image.data().data();
+  const float* depth = view_depth.data().data();
   // Σ w (c − c_base) + c_base, with c_base the tap at (x0, y0): the weights sum to 1 only up to
   // rounding, and this way a uniform region stays exactly its colour.
   const float* base = image + 4 * (static_cast<std::size_t>(y0) * static_cast<std::size_t>(width) +
@@ -123,7 +125,8 @@ void ProjectionTexture::catmull_rom(const ProjectionView& view, const Frame& fr,
       sum[2] += b * (c[2] - base[2]);
     }
   }
-  for (int ch = 0; ch < 3; ++ch) rgb[ch] = std::clamp(base[ch] + sum[ch], 0.0f, 1.0f);
+  const float low = residual ? -1.0f : 0.0f;
+  for (int ch = 0; ch < 3; ++ch) rgb[ch] = std::clamp(base[ch] + sum[ch], low, 1.0f);
 }
 
 double smoothstep(double edge0, double edge1, double x) {
@@ -155,6 +158,9 @@ ProjectionTexture::ProjectionTexture(ProjectionOptions options) : options_(optio
   if (options.threads < 0) {
     throw InputError("projection options: threads must be >= 0 (0: all)");
   }
+  if (!finite(options.residual_floor) || options.residual_floor < 0.0) {
+    throw InputError("projection options: residual_floor must be finite and >= 0 (default 1/510)");
+  }
 }
 
 ProjectionTexture::Frame ProjectionTexture::make_frame(const Camera& camera,
@@ -185,20 +191,61 @@ int ProjectionTexture::add_view(ProjectionView view) {
   check_camera(view.camera);
   check_image(view.camera, view.image);
   check_depth(view.camera, view.depth);
+  if (!view.base.empty()) check_image(view.camera, view.base);
   frames_.push_back(make_frame(view.camera, options_.depth_tolerance_pixels));
   views_.push_back(std::move(view));
+  deltas_.emplace_back();
+  set_delta(views_.size() - 1);
   return static_cast<int>(views_.size()) - 1;
 }
 
-void ProjectionTexture::set_image(int index, Image image, bool refined) {
+// Δ_j's image (header, residual blend): image − base where both are fully covered, alpha 1
+// there; (0, 0, 0, 0) elsewhere. Empty for a view without a base.
+void ProjectionTexture::set_delta(std::size_t index) {
+  const ProjectionView& v = views_[index];
+  Image& d = deltas_[index];
+  if (v.base.empty()) {
+    d = Image();
+    return;
+  }
+  d = Image(v.image.height(), v.image.width(), 4, 0.0f);
+  const float* a = v.image.data().data();
+  const float* b = v.base.data().data();
+  float* o = d.data().data();
+  const auto floor = static_cast<float>(options_.residual_floor);
+  for (std::size_t p = 0; p < v.image.pixel_count(); ++p) {
+    if (!(a[4 * p + 3] >= 1.0f && b[4 * p + 3] >= 1.0f)) continue;
+    for (std::size_t c = 0; c < 3; ++c) {
+      const float change = a[4 * p + c] - b[4 * p + c];
+      o[4 * p + c] = std::abs(change) < floor ? 0.0f : change;
+    }
+    o[4 * p + 3] = 1.0f;
+  }
+}
+
+void ProjectionTexture::set_image(int index, Image image, bool refined, Image base) {
   if (index < 0 || index >= static_cast<int>(views_.size())) {
     throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
                      std::to_string(views_.size()) + " views)");
   }
   ProjectionView& v = views_[static_cast<std::size_t>(index)];
   check_image(v.camera, image);
+  if (!base.empty()) check_image(v.camera, base);
   v.image = std::move(image);
   v.refined = refined;
+  v.base = std::move(base);
+  set_delta(static_cast<std::size_t>(index));
+}
+
+void ProjectionTexture::set_base(int index, Image base) {
+  if (index < 0 || index >= static_cast<int>(views_.size())) {
+    throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
+                     std::to_string(views_.size()) + " views)");
+  }
+  ProjectionView& v = views_[static_cast<std::size_t>(index)];
+  if (!base.empty()) check_image(v.camera, base);
+  v.base = std::move(base);
+  set_delta(static_cast<std::size_t>(index));
 }
 
 void ProjectionTexture::set_depth(int index, Image depth) {
@@ -215,7 +262,8 @@ void ProjectionTexture::set_depth(int index, Image depth) {
 // data is float and pixel coordinates need ~1e−4 px), double for the weight sums, where
 // unrefined views add products of 1e−8 with small smoothstep values.
 Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
-                                         const Eigen::Vector3f& normal, bool refined_only) const {
+                                         const Eigen::Vector3f& normal, Blend blend) const {
+  const bool residual = blend == Blend::kResidual;
   const Eigen::Vector4f none = Eigen::Vector4f::Zero();
   if (!point.allFinite() || !normal.allFinite()) return none;
   const float len = normal.norm();
@@ -231,7 +279,9 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
     const Frame& fr = frames_[j];
     const float cos_theta = n.x() * fr.toward[0] + n.y() * fr.toward[1] + n.z() * fr.toward[2];
     const ProjectionView& view = views_[j];
-    if (refined_only && !view.refined) continue;
+    if (blend != Blend::kAll && !view.refined) continue;
+    if (residual && deltas_[j].empty()) continue;
+    const Image& image = residual ? deltas_[j] : view.image;
     const double w = view_weight(cos_theta, view.refined, options_);
     if (!(w > 0.0)) continue;
 
@@ -256,7 +306,7 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
     const int y0 = static_cast<int>(std::floor(fy));
     const float ax = fx - static_cast<float>(x0);
     const float ay = fy - static_cast<float>(y0);
-    const float* rgba = view.image.data().data();
+    const float* rgba = image.data().data();
     const float* depth = view.depth.data().data();
     float a_sum = 0.0f;
     float rgb[3] = {0.0f, 0.0f, 0.0f};
@@ -286,7 +336,7 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
     // bilinear: a view image re-rendered through this texture with 2×2 supersampling otherwise
     // passes through the [1/8, 3/4, 1/8] kernel per axis (log power −1.39 at Nyquist, −0.58 at a
     // quarter cycle per pixel); Catmull-Rom's is −0.75 and −0.23.
-    catmull_rom(view, fr, ax, ay, x0, y0, z, gx, gy, out);
+    catmull_rom(image, view.depth, fr, ax, ay, x0, y0, z, gx, gy, residual, out);
     const double scale = w;
     for (int ch = 0; ch < 3; ++ch) acc[ch] += scale * static_cast<double>(out[ch]);
     w_sum += w;
@@ -298,18 +348,18 @@ Eigen::Vector4f ProjectionTexture::shade(const Eigen::Vector3f& point,
 
 Eigen::Vector4f ProjectionTexture::color_at(const Eigen::Vector3f& point,
                                             const Eigen::Vector3f& normal) const {
-  return shade(point, normal, false);
+  return shade(point, normal, Blend::kAll);
 }
 
 void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
                                std::span<const Eigen::Vector3f> normals,
                                std::span<Eigen::Vector4f> out) const {
-  colors(points, normals, out, false);
+  colors(points, normals, out, Blend::kAll);
 }
 
 void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
                                std::span<const Eigen::Vector3f> normals,
-                               std::span<Eigen::Vector4f> out, bool refined_only) const {
+                               std::span<Eigen::Vector4f> out, Blend blend) const {
   if (normals.size() != points.size() || out.size() != points.size()) {
     throw InputError("projection texture: colors() got " + std::to_string(points.size()) +
                      " points, " + std::to_string(normals.size()) + " normals and " +
@@ -322,7 +372,7 @@ void ProjectionTexture::colors(std::span<const Eigen::Vector3f> points,
 #pragma omp parallel for schedule(static) if (parallel) num_threads(threads)
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const auto k = static_cast<std::size_t>(i);
-    out[k] = shade(points[k], normals[k], refined_only);
+    out[k] = shade(points[k], normals[k], blend);
   }
 }
 

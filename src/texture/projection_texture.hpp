@@ -40,6 +40,20 @@
 // 0.54 / 1.21 / 1.00 → 0.36 / 0.87 / 0.83 for the views at yaw 0 / 90 / 180; the 12-view round
 // trip of the tests 32.39 → 33.10 dB.
 //
+// Residual blend (ResidualProjection below; the loop's "keeps what it is given"). Over a mesh
+// with its own colour (a textured mesh that keeps its UVs), a refined view with a base image
+// changes that colour instead of replacing it:
+//     Δ(p, n) = Σ_j w_j Δ_j(p) / Σ_j w_j,   Δ_j = view j's (image − base) sampled at p,
+// over the refined views with a base, the same weights and the same tap rule, with the delta
+// image in place of the image: its taps are the pixels where both the image and the base are
+// fully covered (alpha 1; partly covered silhouette pixels hold colours composited over the
+// background), a channel's change below options.residual_floor in magnitude is 0 there, and the
+// cubic is not clamped (Δ has either sign). The surface then shows
+// own(p) + Δ(p). A view whose image equals its base (a model that says "no change") gives
+// Δ_j = 0 exactly, and a surface all of whose views say so keeps its own colour bit for bit.
+// Every Δ_j is measured against the own colour (not against the render the view was refined
+// from, which holds earlier views' changes), so views that agree on a change do not dilute it.
+//
 // Alpha. View images are taken to show opaque surfaces: their alpha is coverage (1 on the object,
 // 0 on the background, fractional at supersampled silhouettes), used for validity and
 // premultiplication only. The output alpha is 1 where some view contributes, else 0.
@@ -62,6 +76,9 @@ struct ProjectionView {
   Image image;  // camera.height × camera.width × 4, straight-alpha RGBA in [0, 1], finite
   Image depth;  // camera.height × camera.width × 1, view depth in world units, +inf background
   bool refined = false;
+  // Optional (empty: none): the render of the mesh's own colour (its texture) at this camera,
+  // which `image` was refined from — the null of the residual blend (ResidualProjection).
+  Image base;
 };
 
 struct ProjectionOptions {
@@ -73,6 +90,16 @@ struct ProjectionOptions {
   // and a normal that differs from that mesh's; occluders nearer than this are not detected.
   double depth_tolerance_pixels = 2.0;
   int threads = 0;  // OpenMP threads for colors() over many points (0: all)
+  // How the refinement loop shows and bakes the refined views over a mesh that keeps its texture
+  // (UVs, no vertex colours): true, the residual blend (ResidualProjection: own colour + Δ, so a
+  // view that says "no change" changes nothing); false, their colours replace the texture where
+  // they see it (RefinedProjection). Not used by this class itself.
+  bool residual = true;
+  // The residual blend's floor: a pixel's change (image − base) below this on a channel counts as
+  // none (0). Half a step of an 8-bit texture, the least change the exported texture can hold:
+  // a model that returns its input up to float rounding (the identity backend through the
+  // sampler's steps and the codec) changes nothing, bit for bit.
+  double residual_floor = 0.5 / 255.0;
 };
 
 class ProjectionTexture final : public SurfaceColorSource {
@@ -86,9 +113,13 @@ class ProjectionTexture final : public SurfaceColorSource {
   // size and the expected channel count (4 and 1), the image has a non-finite value, or the depth
   // has a NaN or −inf.
   int add_view(ProjectionView view);
-  // Replaces view `index`'s image (same size and 4 channels) and refined flag; keeps its depth.
-  // Throws InputError for an index out of range or an image add_view would refuse.
-  void set_image(int index, Image image, bool refined);
+  // Replaces view `index`'s image (same size and 4 channels), refined flag and base (empty:
+  // none); keeps its depth. Throws InputError for an index out of range or an image or base
+  // add_view would refuse.
+  void set_image(int index, Image image, bool refined, Image base = {});
+  // Replaces view `index`'s base (the own colour re-rendered after the mesh moved). Throws
+  // InputError as set_image.
+  void set_base(int index, Image base);
   // Replaces view `index`'s depth map (same size, 1 channel), e.g. after the mesh changed.
   // Throws InputError for an index out of range or a depth map add_view would refuse.
   void set_depth(int index, Image depth);
@@ -105,10 +136,12 @@ class ProjectionTexture final : public SurfaceColorSource {
   // Throws InputError when the spans differ in length.
   void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
               std::span<Eigen::Vector4f> out) const override;
-  // The same, from the refined views alone when `refined_only`: transparent where none of them
-  // contributes (RefinedProjection below).
+  // Which views colours() blends: all of them, the refined ones (RefinedProjection), or the
+  // residual Δ of the refined ones with a base (ResidualProjection; RGB a change, alpha 1 where
+  // some view contributes).
+  enum class Blend { kAll, kRefined, kResidual };
   void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
-              std::span<Eigen::Vector4f> out, bool refined_only) const;
+              std::span<Eigen::Vector4f> out, Blend blend) const;
 
  private:
   // Per-view projection in closed form (px, py, depth as affine functions of the world point),
@@ -122,14 +155,17 @@ class ProjectionTexture final : public SurfaceColorSource {
     float pixel;      // pixel_size, world units
   };
   [[nodiscard]] Eigen::Vector4f shade(const Eigen::Vector3f& point, const Eigen::Vector3f& normal,
-                                      bool refined_only) const;
+                                      Blend blend) const;
   [[nodiscard]] static Frame make_frame(const Camera& camera, double tolerance_pixels);
-  static void catmull_rom(const ProjectionView& view, const Frame& fr, float ax, float ay, int x0,
-                          int y0, float z, float gx, float gy, float rgb[3]);
+  static void catmull_rom(const Image& image, const Image& depth, const Frame& fr, float ax,
+                          float ay, int x0, int y0, float z, float gx, float gy, bool residual,
+                          float rgb[3]);
+  void set_delta(std::size_t index);
 
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;
-  std::vector<Frame> frames_;  // one per view
+  std::vector<Frame> frames_;   // one per view
+  std::vector<Image> deltas_;   // one per view: image − base where both are covered, or empty
 };
 
 // The colours of a ProjectionTexture's refined views only: transparent where no refined view
@@ -141,8 +177,24 @@ class RefinedProjection final : public SurfaceColorSource {
   explicit RefinedProjection(const ProjectionTexture& projection) : projection_(projection) {}
   void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
               std::span<Eigen::Vector4f> out) const override {
-    projection_.colors(points, normals, out, true);
+    projection_.colors(points, normals, out, ProjectionTexture::Blend::kRefined);
   }
+
+ private:
+  const ProjectionTexture& projection_;
+};
+
+// The residual blend of a ProjectionTexture (header above): a residual SurfaceColorSource whose
+// RGB is the change Δ its refined views with a base make to the mesh's own colour, alpha 1 where
+// one contributes and 0 (Δ = 0) elsewhere. Holds a reference: `projection` must outlive it.
+class ResidualProjection final : public SurfaceColorSource {
+ public:
+  explicit ResidualProjection(const ProjectionTexture& projection) : projection_(projection) {}
+  void colors(std::span<const Eigen::Vector3f> points, std::span<const Eigen::Vector3f> normals,
+              std::span<Eigen::Vector4f> out) const override {
+    projection_.colors(points, normals, out, ProjectionTexture::Blend::kResidual);
+  }
+  [[nodiscard]] bool residual() const override { return true; }
 
  private:
   const ProjectionTexture& projection_;

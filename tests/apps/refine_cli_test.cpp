@@ -165,15 +165,16 @@ bool has_temporary_files(const fs::path& dir) {
 }
 
 // RLIMIT_FSIZE stands in for a full disk (tests run as root, so permissions cannot): writes past
-// the limit fail with EFBIG. Texture-only views write files of at most 256 KiB (the raw 128²
-// RGBA refined image) and the 1024² export about 470 KiB, so a 375 KiB limit lets every view
-// through and stops the export.
+// the limit fail with EFBIG. Texture-only views write files of at most 144 KiB (the raw 96²
+// RGBA refined image) and the export (spot's own UVs and texture, re-baked) about 320 KiB, so a
+// 225 KiB limit (dash's ulimit counts 512-byte blocks) lets every view through and stops the
+// export.
 TEST(RefineCli, FileSizeLimitFailsCleanlyAndResumeFinishes) {
   const fs::path d = fresh_dir("efbig");
   const std::string args =
-      " --resolution 128 --max-views 3 --set sampler.steps=4"
+      " --resolution 96 --max-views 3 --set sampler.steps=4"
       " --set export.resolution=1024 --texture-only --quiet";
-  const std::string cmd = "sh -c \"trap '' XFSZ; ulimit -f 750; exec " + std::string(E3D_CLI) +
+  const std::string cmd = "sh -c \"trap '' XFSZ; ulimit -f 450; exec " + std::string(E3D_CLI) +
                           " refine " + q(kSpot) + " -o " + q(d / "out.glb") + args + "\" 2>&1";
   std::string out;
   FILE* pipe = ::popen(cmd.c_str(), "r");

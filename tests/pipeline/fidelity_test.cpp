@@ -1,7 +1,7 @@
 // The loop's transfer of what the models give (issue 15), measured with the identity and
 // reference backends (backends/backend.hpp) on an analytic fixture: a UV-textured sphere.
-//   - identity, texture only: the models say "no change", so the refined model's renders equal
-//     the input's (≥ 40 dB): projection and bake lose (almost) nothing;
+//   - identity, texture only: the models say "no change", so the refined model's texture is the
+//     input's bit for bit (the residual blend) and its renders equal the input's;
 //   - reference, texture only, on a blurred copy: the renders move toward the sharp source by a
 //     clear margin, and a reference shifted by one pixel's worth does not get there — the
 //     reference is placed in the input's frame and seen from the same cameras.
@@ -106,12 +106,32 @@ EvalOptions eval_options() {
   return o;
 }
 
+// Whether `a`'s first material has `b`'s texture colours, bit for bit (RGB; the export writes RGB).
+bool same_texture(const Mesh& a, const Mesh& b) {
+  const Image& x = *a.materials.at(0).base_color_texture;
+  const Image& y = *b.materials.at(0).base_color_texture;
+  if (x.height() != y.height() || x.width() != y.width()) return false;
+  for (int r = 0; r < x.height(); ++r) {
+    for (int c = 0; c < x.width(); ++c) {
+      for (int k = 0; k < 3; ++k) {
+        if (x.at(r, c, k) != y.at(r, c, k)) {
+          std::printf("texel (%d, %d, %d): %.9g vs %.9g\n", r, c, k, x.at(r, c, k), y.at(r, c, k));
+          return false;
+        }
+      }
+    }
+  }
+  return true;
+}
+
 TEST(Fidelity, IdentityTextureOnlyReturnsTheInput) {
   const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "identity", false);
   const Mesh input = textured_sphere(sphere_texture(256, 128, 0.05));
   const RefineResult r = refine_mesh(input, identity_texture_config(), dir);
-  // Texture only keeps the input's UVs and faces.
+  // Texture only keeps the input's UVs and faces, and the residual blend (texture.residual) its
+  // texture: every view's image is its base, so every change is 0.
   ASSERT_EQ(r.mesh.faces.size(), input.faces.size());
+  EXPECT_TRUE(same_texture(r.mesh, input));
   const EvalReport report = evaluate_models(input, {{"identity", r.mesh, 0.0}}, eval_options());
   const ModelMetrics& m = report.models.front();
   std::printf("identity texture-only: PSNR %.2f dB against the input over %zu views\n", m.psnr,
@@ -178,6 +198,7 @@ TEST(Fidelity, IdentityWithGeometryLeavesTheMeshBitIdentical) {
   EXPECT_TRUE(r.mesh.positions == input.positions);
   EXPECT_TRUE(r.mesh.faces == input.faces);
   EXPECT_TRUE(r.mesh.uvs == input.uvs);
+  EXPECT_TRUE(same_texture(r.mesh, input));
   const EvalReport report = evaluate_models(input, {{"identity", r.mesh, 0.0}}, eval_options());
   std::printf("identity with geometry: PSNR %.2f dB, Chamfer-L2 %.3g against the input\n",
               report.models.front().psnr, report.models.front().chamfer_l2);

@@ -19,6 +19,7 @@
 #include "core/transform.hpp"
 #include "io/mesh_io.hpp"
 #include "render/gbuffer.hpp"
+#include "texture/bake.hpp"
 
 namespace e3d {
 namespace {
@@ -43,7 +44,7 @@ Image flat_image(const GBuffer& g, const Eigen::Vector3f& rgb) {
 ProjectionView view_of(const MeshRenderer& renderer, const Camera& cam, const Eigen::Vector3f& rgb,
                        bool refined) {
   const GBuffer g = renderer.render(cam);
-  return {cam, flat_image(g, rgb), g.depth, refined};
+  return {cam, flat_image(g, rgb), g.depth, refined, {}};
 }
 
 void expect_rgba(const Eigen::Vector4f& got, const Eigen::Vector4f& want, float tol) {
@@ -103,7 +104,7 @@ TEST(Projection, OneRefinedViewGivesItsImageExactly) {
     }
   }
   ProjectionTexture tex;
-  EXPECT_EQ(tex.add_view({cam, image, g.depth, true}), 0);
+  EXPECT_EQ(tex.add_view({cam, image, g.depth, true, {}}), 0);
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   const double depth = 1.5;  // the plane z = 0 seen from z = 1.5
   for (const auto& [px, py] : {std::pair{20.5, 30.5}, {40.5, 12.5}, {20.75, 30.25}}) {
@@ -180,7 +181,7 @@ TEST(ProjectionCubic, QuadraticImagesComeBackExactlyInsideTheSurface) {
   ASSERT_EQ(g.foreground.at(30, 4), 0.0f);
   const Image image = quadratic_image(g);
   ProjectionTexture tex;
-  tex.add_view({cam, image, g.depth, true});
+  tex.add_view({cam, image, g.depth, true, {}});
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   int checked = 0;
   for (const double px : {8.8, 12.3, 20.5, 27.65, 33.15, 40.9, 47.42, 55.71}) {
@@ -235,7 +236,7 @@ TEST(ProjectionCubic, FootprintTouchingTheSilhouetteFallsBackToBilinear) {
   const GBuffer g = renderer.render(cam);
   const Image image = quadratic_image(g);
   ProjectionTexture tex;
-  tex.add_view({cam, image, g.depth, true});
+  tex.add_view({cam, image, g.depth, true, {}});
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   // Right edge: fx = px − ½ ∈ [57, 58) puts the bilinear taps on columns 57, 58 (on the quad)
   // and the cubic's on 56 … 59 (59 is background). Left edge: fx ∈ [5, 6): bilinear 5, 6, cubic
@@ -340,7 +341,7 @@ TEST(Projection, SilhouetteTexelsTakeTheObjectColourNotTheBackground) {
     ASSERT_EQ(g.foreground.at(30, 59), 0.0f);
     ASSERT_NEAR(g.color.at(30, 58, 3), supersample ? 0.5f : 1.0f, 1e-6f);
     ProjectionTexture tex;
-    tex.add_view({cam, g.color, g.depth, true});
+    tex.add_view({cam, g.color, g.depth, true, {}});
     for (const float x : {0.499f, 0.495f, 0.49f, 0.0f}) {
       for (const float y : {0.0f, 0.3f, -0.499f}) {
         SCOPED_TRACE(::testing::Message() << "ss " << supersample << " x " << x << " y " << y);
@@ -516,7 +517,7 @@ RoundTrip spot_round_trip(int size, bool supersample) {
   for (const auto& [yaw, pitch] : main_views()) {
     const Camera cam = fit_camera(spot, yaw, pitch, size, size);
     const GBuffer g = textured.render(cam, {.supersample = supersample});
-    tex.add_view({cam, g.color, g.depth, true});
+    tex.add_view({cam, g.color, g.depth, true, {}});
   }
   Mesh bare = spot;
   bare.uvs.clear();
@@ -620,28 +621,28 @@ TEST(Projection, RejectsMismatchedViews) {
   const Image rgba(16, 16, 4, 1.0f);
   const Image depth(16, 16, 1, 1.0f);
   ProjectionTexture tex;
-  EXPECT_THROW(tex.add_view({cam, Image(16, 15, 4), depth, true}), InputError);
-  EXPECT_THROW(tex.add_view({cam, Image(16, 16, 3), depth, true}), InputError);
-  EXPECT_THROW(tex.add_view({cam, Image(), depth, true}), InputError);
-  EXPECT_THROW(tex.add_view({cam, rgba, Image(8, 8, 1), true}), InputError);
-  EXPECT_THROW(tex.add_view({cam, rgba, Image(16, 16, 3), true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(16, 15, 4), depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(16, 16, 3), depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(), depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(8, 8, 1), true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(16, 16, 3), true, {}}), InputError);
   Image nan_image = rgba;
   nan_image.at(3, 4, 1) = kNaN;
-  EXPECT_THROW(tex.add_view({cam, nan_image, depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, nan_image, depth, true, {}}), InputError);
   Image nan_depth = depth;
   nan_depth.at(5, 5) = kNaN;
-  EXPECT_THROW(tex.add_view({cam, rgba, nan_depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, nan_depth, true, {}}), InputError);
   Camera bad = cam;
   bad.half_extent = 0.0;
-  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true, {}}), InputError);
   bad = cam;
   bad.yaw_deg = std::nan("");
-  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true, {}}), InputError);
   EXPECT_TRUE(tex.views().empty());
 
   Image background_depth = depth;
   background_depth.at(0, 0) = std::numeric_limits<float>::infinity();  // +inf is the background
-  EXPECT_EQ(tex.add_view({cam, rgba, background_depth, false}), 0);
+  EXPECT_EQ(tex.add_view({cam, rgba, background_depth, false, {}}), 0);
   EXPECT_THROW(tex.set_image(0, Image(16, 16, 3), true), InputError);
   EXPECT_THROW(tex.set_image(1, rgba, true), InputError);
   EXPECT_THROW(tex.set_image(-1, rgba, true), InputError);
@@ -675,6 +676,153 @@ TEST(Projection, SetDepthMovesTheOcclusionTest) {
   EXPECT_EQ(tex.color_at(p, n), kTransparent);
   tex.set_depth(0, v.depth);
   EXPECT_EQ(tex.color_at(p, n)[3], 1.0f);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The residual blend: views change the mesh's own colour by (image − base).
+// ---------------------------------------------------------------------------------------------
+
+// spot with its texture, and a projection of its 12 main views whose bases are their supersampled
+// renders and whose images are those renders plus `change` on every channel of the covered
+// pixels (0: a model that says "no change").
+struct ResidualFixture {
+  Mesh spot;
+  ProjectionTexture tex;
+  explicit ResidualFixture(float change, int size = 128) {
+    spot = read_mesh(std::filesystem::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj");
+    normalize_mesh(spot);
+    const MeshRenderer textured(spot);
+    for (const auto& [yaw, pitch] : main_views()) {
+      const Camera cam = fit_camera(spot, yaw, pitch, size, size);
+      const GBuffer g = textured.render(cam, {.supersample = true});
+      Image image = g.color;
+      for (std::size_t p = 0; p < image.pixel_count(); ++p) {
+        if (image.data()[4 * p + 3] <= 0.0f) continue;
+        for (std::size_t c = 0; c < 3; ++c) image.data()[4 * p + c] += change;
+      }
+      tex.add_view({cam, image, g.depth, true, g.color});
+    }
+  }
+};
+
+TEST(ResidualProjection, NoChangeRendersAndBakesTheOwnColourBitForBit) {
+  ResidualFixture f(0.0f);
+  const ResidualProjection residual(f.tex);
+  EXPECT_TRUE(residual.residual());
+  const MeshRenderer renderer(f.spot);
+  for (const double yaw : {22.5, 200.0}) {
+    const Camera cam = fit_camera(f.spot, yaw, 20.0, 96, 96);
+    const GBuffer plain = renderer.render(cam, {.supersample = true});
+    const GBuffer over =
+        renderer.render(cam, {.supersample = true, .surface_color = &residual,
+                              .surface_color_over_texture = true});
+    EXPECT_TRUE(std::ranges::equal(plain.color.data(), over.color.data())) << "yaw " << yaw;
+  }
+  // The bake into spot's own UVs returns its texture's colour channels unchanged.
+  const Mesh baked = bake_into_input_uvs(f.spot, residual, {.padding_passes = 4});
+  const Image& before = *f.spot.materials.at(0).base_color_texture;
+  const Image& after = *baked.materials.at(0).base_color_texture;
+  ASSERT_EQ(after.height(), before.height());
+  ASSERT_EQ(after.width(), before.width());
+  std::int64_t differ = 0;
+  for (int y = 0; y < before.height(); ++y) {
+    for (int x = 0; x < before.width(); ++x) {
+      for (int c = 0; c < 3; ++c) {
+        differ += after.at(y, x, c) != before.at(y, x, std::min(c, before.channels() - 1)) ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_EQ(differ, 0);
+  // The absolute blend of the same views resamples the texture: not the same bytes.
+  const Mesh absolute = bake_into_input_uvs(f.spot, f.tex, {.padding_passes = 4});
+  EXPECT_FALSE(std::ranges::equal(absolute.materials.at(0).base_color_texture->data(),
+                                  after.data()));
+}
+
+TEST(ResidualProjection, AChangeIsAddedToTheOwnColour) {
+  constexpr float kChange = 0.1f;
+  ResidualFixture f(kChange);
+  const ResidualProjection residual(f.tex);
+  // image − base is the change at every covered pixel, and the blend of a constant is that
+  // constant: a render shows own + change wherever a view sees the surface.
+  const MeshRenderer renderer(f.spot);
+  const Camera cam = fit_camera(f.spot, 22.5, 20.0, 96, 96);
+  const GBuffer plain = renderer.render(cam);
+  const GBuffer over = renderer.render(
+      cam, {.surface_color = &residual, .surface_color_over_texture = true});
+  std::int64_t fg = 0, changed = 0, kept = 0;
+  for (int y = 0; y < 96; ++y) {
+    for (int x = 0; x < 96; ++x) {
+      if (plain.foreground.at(y, x) == 0.0f) continue;
+      ++fg;
+      bool is_changed = true, is_kept = true;
+      for (int c = 0; c < 3; ++c) {
+        const float own = plain.color.at(y, x, c);
+        const float got = over.color.at(y, x, c);
+        is_changed = is_changed && std::abs(got - std::min(own + kChange, 1.0f)) <= 2e-5f;
+        is_kept = is_kept && got == own;
+      }
+      changed += is_changed ? 1 : 0;
+      kept += is_kept && !is_changed ? 1 : 0;
+    }
+  }
+  // Every foreground pixel either shows own + change (a main view sees it at a cosine above 0.3)
+  // or its own colour exactly (none does: folds of the ears and belly).
+  EXPECT_EQ(changed + kept, fg);
+  EXPECT_GE(static_cast<double>(changed), 0.97 * static_cast<double>(fg));
+  // Baked: the texels the views see gain the change.
+  const Mesh baked = bake_into_input_uvs(f.spot, residual, {.padding_passes = 0});
+  const Image& before = *f.spot.materials.at(0).base_color_texture;
+  const Image& after = *baked.materials.at(0).base_color_texture;
+  std::int64_t texels = 0, gained = 0;
+  for (int y = 0; y < before.height(); y += 3) {
+    for (int x = 0; x < before.width(); x += 3) {
+      const float was = before.at(y, x, 0);
+      const float now = after.at(y, x, 0);
+      if (now == was) continue;  // not seen, or not covered by a chart
+      ++texels;
+      gained += std::abs(now - std::min(was + kChange, 1.0f)) <= 2e-5f ? 1 : 0;
+    }
+  }
+  EXPECT_GT(texels, 1000);
+  EXPECT_EQ(gained, texels);
+}
+
+TEST(ResidualProjection, SilhouettePixelsAndViewsWithoutABaseAddNothing) {
+  // A face-on quad: the image is the base + 0.2 everywhere it has colour, including the partly
+  // covered silhouette pixels; Δ uses the fully covered pixels only, so a point at the edge gets
+  // the change of its interior neighbours and not a blend with composited background.
+  const Mesh quad = make_quad(0.5f);
+  const MeshRenderer renderer(quad);
+  const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
+  const GBuffer g = renderer.render(cam, {.supersample = true});
+  Image base = flat_image(g, {0.5f, 0.5f, 0.5f});
+  for (int y = 0; y < 64; ++y) {
+    for (int x = 0; x < 64; ++x) base.at(y, x, 3) = g.color.at(y, x, 3);
+  }
+  Image image = base;
+  for (std::size_t p = 0; p < image.pixel_count(); ++p) {
+    for (std::size_t c = 0; c < 3; ++c) image.data()[4 * p + c] += 0.2f;
+  }
+  ProjectionTexture tex;
+  tex.add_view({cam, image, g.depth, true, base});
+  const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
+  const std::vector<Eigen::Vector4f> want = {{0.2f, 0.2f, 0.2f, 1.0f}};
+  for (const Eigen::Vector3f& p : {Eigen::Vector3f(0.0f, 0.0f, 0.0f),
+                                   Eigen::Vector3f(0.495f, 0.1f, 0.0f),
+                                   Eigen::Vector3f(-0.3f, -0.495f, 0.0f)}) {
+    std::vector<Eigen::Vector4f> out(1);
+    tex.colors(std::span(&p, 1), std::span(&n, 1), out, ProjectionTexture::Blend::kResidual);
+    expect_rgba(out[0], want[0], 1e-6f);
+  }
+  // Without a base the view changes nothing (it has no null to measure a change against).
+  tex.set_base(0, Image());
+  std::vector<Eigen::Vector4f> out(1);
+  const Eigen::Vector3f p(0.0f, 0.0f, 0.0f);
+  tex.colors(std::span(&p, 1), std::span(&n, 1), out, ProjectionTexture::Blend::kResidual);
+  EXPECT_EQ(out[0], kTransparent);
+  // A base of the wrong size is refused.
+  EXPECT_THROW(tex.set_base(0, Image(32, 32, 4)), InputError);
 }
 
 }  // namespace

@@ -118,9 +118,10 @@ void own_plus_change(const Image* own, int y, int x, const float change[4],
 }
 
 // The whole bake of one target: rasterize and colour, fill the unseen texels (in-region dilation,
-// then mesh adjacency, then nearest anywhere), pad.
+// then mesh adjacency, then nearest anywhere, `none` where the source saw nothing), pad.
 Image bake_target(const Mesh& mesh, const CornerNormals& normals, const BakeTarget& target,
-                  const SurfaceColorSource& source, const BakeOptions& options, BakeStats& stats) {
+                  const SurfaceColorSource& source, const BakeOptions& options, BakeStats& stats,
+                  float none = 0.5f) {
   const auto t0 = std::chrono::steady_clock::now();
   RasterResult r = rasterize_and_color(mesh, normals, target, source, options.threads);
   stats.covered_texels += r.covered_texels;
@@ -129,7 +130,7 @@ Image bake_target(const Mesh& mesh, const CornerNormals& normals, const BakeTarg
   if (options.fill_unseen && !r.unseen_texel.empty()) {
     dilate(r.rgba, fill_targets(r.rgba, r.covered, true), -1, options.threads);
     fill_from_faces(mesh, target, r);
-    fill_anywhere(r.rgba, r.covered);
+    fill_anywhere(r.rgba, r.covered, none);
   }
   const auto t2 = std::chrono::steady_clock::now();
   dilate(r.rgba, fill_targets(r.rgba, r.covered, false), options.padding_passes, options.threads);
@@ -195,11 +196,9 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
     faces_of[static_cast<std::size_t>(m)].push_back(static_cast<int>(f));
   }
   const CornerNormals normals = corner_normals(mesh);
-  // A residual source's change is baked as it is (no fill: an unseen texel keeps its colour) and
-  // added to the texels below.
+  // A residual source's change is baked like a colour (its unseen texels filled from the seen
+  // ones around them, 0 where the source saw nothing) and added to the texels below.
   const bool residual = source.residual();
-  BakeOptions bake_options = options;
-  if (residual) bake_options.fill_unseen = false;
   BakeStats s;
   for (std::size_t m = 0; m < out.materials.size(); ++m) {
     if (faces_of[m].empty()) continue;
@@ -211,7 +210,7 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
     target.height = old != nullptr ? old->height() : options.resolution;
     target.wrap = {true, material.wrap_u, material.wrap_v};
     target.faces = std::move(faces_of[m]);
-    const Image baked = bake_target(mesh, normals, target, source, bake_options, s);
+    const Image baked = bake_target(mesh, normals, target, source, options, s, residual ? 0.0f : 0.5f);
 
     // The renderer shows texel × factor, and the source gives that product: divide the factor
     // out so that the material (kept as it is) shows the baked colour. Colour only: an RGBA

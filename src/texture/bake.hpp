@@ -74,9 +74,11 @@ struct BakeStats {
 // A mesh without materials gets one, "baked".
 // With a residual source (render/surface_color.hpp) the texture keeps its texels and the source's
 // change is added: texel + Δ / factor (clamped to [0, 1]; an untextured material counts as a white
-// texture) where the source has one, the texel unchanged where it has none (no fill of unseen
-// texels; the padding passes carry Δ into the gutter). A residual of 0 everywhere returns every
-// texture's colour channels bit for bit. Throws InputError as bake_texture does, for a
+// texture); Δ is baked like a colour, its unseen texels filled from the seen ones as above (so a
+// surface no view saw takes the change of the surfaces around it, as the colour bake would take
+// their colour) and 0 where the source saw nothing of a texture, and the padding passes carry it
+// into the gutter. A residual of 0 everywhere returns every texture's colour channels bit for
+// bit. Throws InputError as bake_texture does, for a
 // material index out of range, and for UVs that tile a texture more than 64 times over.
 [[nodiscard]] Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
                                        const BakeOptions& options = {}, BakeStats* stats = nullptr);

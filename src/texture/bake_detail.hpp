@@ -64,8 +64,9 @@ std::int64_t dilate(Image& rgba, std::vector<std::uint8_t> target, int passes, i
 // The dilation targets: covered texels (inside) or uncovered ones (!inside, the gutter).
 std::vector<std::uint8_t> fill_targets(const Image& rgba, const Image& covered, bool inside);
 
-// Covered texels still without colour take the colour of the nearest coloured texel anywhere.
-void fill_anywhere(Image& rgba, const Image& covered);
+// Covered texels still without colour take the colour of the nearest coloured texel anywhere,
+// `none` (RGB) where nothing has one: grey 0.5 for a colour, 0 for a residual's change.
+void fill_anywhere(Image& rgba, const Image& covered, float none = 0.5f);
 
 // Faces without a seen texel take the mean colour of the nearest face (in edge hops) with one.
 void fill_from_faces(const Mesh& mesh, const BakeTarget& target, RasterResult& r);

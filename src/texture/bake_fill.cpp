@@ -26,7 +26,6 @@ namespace e3d::bake_detail {
 namespace {
 
 // Colour of texels no seen surface can reach (the source saw nothing at all).
-constexpr float kNoColor = 0.5f;
 
 }  // namespace
 
@@ -128,8 +127,8 @@ std::vector<std::uint8_t> fill_targets(const Image& rgba, const Image& covered, 
 
 // Covered texels still without colour after the in-region fill take the colour of the nearest
 // texel with alpha > 0 anywhere in the image (Euclidean, cv::distanceTransform with labels), or
-// kNoColor when there is none.
-void fill_anywhere(Image& rgba, const Image& covered) {
+// `none` when there is none.
+void fill_anywhere(Image& rgba, const Image& covered, float none) {
   const int W = rgba.width(), H = rgba.height();
   float* px = rgba.data().data();
   const float* cov = covered.data().data();
@@ -147,7 +146,7 @@ void fill_anywhere(Image& rgba, const Image& covered) {
   if (!any_left) return;
   if (!any_set) {
     for (std::size_t i = 0; i < rgba.pixel_count(); ++i) {
-      if (cov[i] > 0.5f) px[4 * i] = px[4 * i + 1] = px[4 * i + 2] = kNoColor, px[4 * i + 3] = 1.0f;
+      if (cov[i] > 0.5f) px[4 * i] = px[4 * i + 1] = px[4 * i + 2] = none, px[4 * i + 3] = 1.0f;
     }
     return;
   }
@@ -172,7 +171,7 @@ void fill_anywhere(Image& rgba, const Image& covered) {
       const std::int64_t s = l >= 0 && l < static_cast<int>(texel_of_label.size())
                                  ? texel_of_label[static_cast<std::size_t>(l)]
                                  : -1;
-      for (int ch = 0; ch < 3; ++ch) px[4 * i + ch] = s >= 0 ? px[4 * s + ch] : kNoColor;
+      for (int ch = 0; ch < 3; ++ch) px[4 * i + ch] = s >= 0 ? px[4 * s + ch] : none;
       px[4 * i + 3] = 1.0f;
     }
   }

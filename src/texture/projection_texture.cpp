@@ -83,6 +83,19 @@ void catmull_rom_weights(float t, float w[4]) {
   w[3] = 0.5f * (t3 - t2);
 }
 
+// The least coverage (alpha) of a base pixel whose change counts: the change of the composite
+// is divided by it, which amplifies what the model changed there by up to 4×.
+constexpr float kMinCoverage = 0.25f;
+
+// One channel of a pixel's change of straight colour (header, residual blend). The refined image
+// shows the surface composited over white (the loop's models see the render over white), the base
+// its straight colour with coverage α: the composite of the base is α·base + (1 − α), and a
+// change of the composite is α times the change of the straight colour under it. At α = 1 this
+// is image − base exactly.
+float residual_change(float image, float base, float coverage) {
+  return (image - (coverage * base + (1.0f - coverage))) / coverage;
+}
+
 }  // namespace
 
 // Replaces `rgb` (the bilinear colour) with the Catmull-Rom colour when all 16 taps of the 4×4
@@ -199,8 +212,9 @@ int ProjectionTexture::add_view(ProjectionView view) {
   return static_cast<int>(views_.size()) - 1;
 }
 
-// Δ_j's image (header, residual blend): image − base where both are fully covered, alpha 1
-// there; (0, 0, 0, 0) elsewhere. Empty for a view without a base.
+// Δ_j's image (header, residual blend): the change of straight colour where the base covers at
+// least kMinCoverage of the pixel and the image has colour, with the base's alpha; (0, 0, 0, 0)
+// elsewhere. Empty for a view without a base.
 void ProjectionTexture::set_delta(std::size_t index) {
   const ProjectionView& v = views_[index];
   Image& d = deltas_[index];
@@ -214,12 +228,13 @@ void ProjectionTexture::set_delta(std::size_t index) {
   float* o = d.data().data();
   const auto floor = static_cast<float>(options_.residual_floor);
   for (std::size_t p = 0; p < v.image.pixel_count(); ++p) {
-    if (!(a[4 * p + 3] >= 1.0f && b[4 * p + 3] >= 1.0f)) continue;
+    const float coverage = b[4 * p + 3];
+    if (!(coverage >= kMinCoverage && a[4 * p + 3] > 0.0f)) continue;
     for (std::size_t c = 0; c < 3; ++c) {
-      const float change = a[4 * p + c] - b[4 * p + c];
+      const float change = residual_change(a[4 * p + c], b[4 * p + c], coverage);
       o[4 * p + c] = std::abs(change) < floor ? 0.0f : change;
     }
-    o[4 * p + 3] = 1.0f;
+    o[4 * p + 3] = coverage;
   }
 }
 

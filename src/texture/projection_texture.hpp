@@ -45,10 +45,12 @@
 // changes that colour instead of replacing it:
 //     Δ(p, n) = Σ_j w_j Δ_j(p) / Σ_j w_j,   Δ_j = view j's (image − base) sampled at p,
 // over the refined views with a base, the same weights and the same tap rule, with the delta
-// image in place of the image: its taps are the pixels where both the image and the base are
-// fully covered (alpha 1; partly covered silhouette pixels hold colours composited over the
-// background), a channel's change below options.residual_floor in magnitude is 0 there, and the
-// cubic is not clamped (Δ has either sign). The surface then shows
+// image in place of the image: the change of straight colour per pixel, where the base covers
+// at least a quarter of the pixel and the image has colour. The image (the models' output) shows
+// the surface composited over white, the base its straight colour c_b with coverage α_b, so
+// Δ_pixel = (image − (α_b c_b + 1 − α_b)) / α_b, image − base where α_b = 1; its alpha is α_b
+// (partly covered taps weigh less), a channel's change below options.residual_floor in magnitude
+// is 0, and the cubic is not clamped (Δ has either sign). The surface then shows
 // own(p) + Δ(p). A view whose image equals its base (a model that says "no change") gives
 // Δ_j = 0 exactly, and a surface all of whose views say so keeps its own colour bit for bit.
 // Every Δ_j is measured against the own colour (not against the render the view was refined

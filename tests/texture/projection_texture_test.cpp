@@ -15,6 +15,7 @@
 
 #include "core/camera.hpp"
 #include "core/error.hpp"
+#include "core/image_ops.hpp"
 #include "core/primitives.hpp"
 #include "core/transform.hpp"
 #include "io/mesh_io.hpp"
@@ -683,8 +684,23 @@ TEST(Projection, SetDepthMovesTheOcclusionTest) {
 // ---------------------------------------------------------------------------------------------
 
 // spot with its texture, and a projection of its 12 main views whose bases are their supersampled
-// renders and whose images are those renders plus `change` on every channel of the covered
-// pixels (0: a model that says "no change").
+// renders and whose images are what a model sees and returns, the render over white, with the
+// straight colour `change` brighter on every channel of the covered pixels (0: a model that says
+// "no change").
+// `render` over white as the loop's models see it, cut out with its coverage α, with the straight
+// colour `change` brighter: α·change brighter where α > 0.
+Image model_output(const Image& render, float change) {
+  Image out = render;
+  const Image composite = over_white(render);
+  for (std::size_t p = 0; p < out.pixel_count(); ++p) {
+    const float alpha = render.data()[4 * p + 3];
+    for (std::size_t c = 0; c < 3; ++c) {
+      out.data()[4 * p + c] = composite.data()[3 * p + c] + (alpha > 0.0f ? alpha * change : 0.0f);
+    }
+  }
+  return out;
+}
+
 struct ResidualFixture {
   Mesh spot;
   ProjectionTexture tex;
@@ -695,12 +711,7 @@ struct ResidualFixture {
     for (const auto& [yaw, pitch] : main_views()) {
       const Camera cam = fit_camera(spot, yaw, pitch, size, size);
       const GBuffer g = textured.render(cam, {.supersample = true});
-      Image image = g.color;
-      for (std::size_t p = 0; p < image.pixel_count(); ++p) {
-        if (image.data()[4 * p + 3] <= 0.0f) continue;
-        for (std::size_t c = 0; c < 3; ++c) image.data()[4 * p + c] += change;
-      }
-      tex.add_view({cam, image, g.depth, true, g.color});
+      tex.add_view({cam, model_output(g.color, change), g.depth, true, g.color});
     }
   }
 };
@@ -788,10 +799,10 @@ TEST(ResidualProjection, AChangeIsAddedToTheOwnColour) {
   EXPECT_EQ(gained, texels);
 }
 
-TEST(ResidualProjection, SilhouettePixelsAndViewsWithoutABaseAddNothing) {
-  // A face-on quad: the image is the base + 0.2 everywhere it has colour, including the partly
-  // covered silhouette pixels; Δ uses the fully covered pixels only, so a point at the edge gets
-  // the change of its interior neighbours and not a blend with composited background.
+TEST(ResidualProjection, PartlyCoveredPixelsChangeTheirStraightColour) {
+  // A face-on quad, 2×2 supersampled: its edge pixels are partly covered, and the model's output
+  // there is the composite over white. The output shows a colour 0.2 brighter everywhere; Δ takes
+  // the composite apart, so a point at the edge gets 0.2 too, not a blend with the background.
   const Mesh quad = make_quad(0.5f);
   const MeshRenderer renderer(quad);
   const Camera cam = make_camera(kFaceOn, 0, 64, 0.6);
@@ -800,10 +811,10 @@ TEST(ResidualProjection, SilhouettePixelsAndViewsWithoutABaseAddNothing) {
   for (int y = 0; y < 64; ++y) {
     for (int x = 0; x < 64; ++x) base.at(y, x, 3) = g.color.at(y, x, 3);
   }
-  Image image = base;
-  for (std::size_t p = 0; p < image.pixel_count(); ++p) {
-    for (std::size_t c = 0; c < 3; ++c) image.data()[4 * p + c] += 0.2f;
-  }
+  const Image image = model_output(base, 0.2f);
+  int partly = 0;
+  for (int x = 0; x < 64; ++x) partly += base.at(32, x, 3) > 0.0f && base.at(32, x, 3) < 1.0f;
+  ASSERT_GT(partly, 0);
   ProjectionTexture tex;
   tex.add_view({cam, image, g.depth, true, base});
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
@@ -813,7 +824,7 @@ TEST(ResidualProjection, SilhouettePixelsAndViewsWithoutABaseAddNothing) {
                                    Eigen::Vector3f(-0.3f, -0.495f, 0.0f)}) {
     std::vector<Eigen::Vector4f> out(1);
     tex.colors(std::span(&p, 1), std::span(&n, 1), out, ProjectionTexture::Blend::kResidual);
-    expect_rgba(out[0], want[0], 1e-6f);
+    expect_rgba(out[0], want[0], 1e-5f);
   }
   // Without a base the view changes nothing (it has no null to measure a change against).
   tex.set_base(0, Image());

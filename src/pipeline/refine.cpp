@@ -167,8 +167,7 @@ bool residual_colour(const RefineConfig& config, const Mesh& mesh) {
 }
 
 // The residual blend's null for a view: the current mesh's own colour at `cam`, rendered as the
-// loop renders its views (supersampled). Its depth layer is the plain render's (depth is one
-// sample per pixel, with or without supersampling).
+// loop renders its views (supersampled).
 GBuffer own_colour_render(const Loop& loop, const Camera& cam) {
   RenderOptions ro;
   ro.supersample = true;
@@ -197,20 +196,15 @@ void project_refined(Loop& loop, const Camera& cam, const Image& refined, const 
 }
 
 // The surface moved: every projection view's depth map (the occlusion test of the projection) is
-// re-rendered from the current mesh, and so is the base of every refined view that has one (the
-// own colour moved with the surface), from the same render.
+// re-rendered from the current mesh. A view's base stays the render its image was refined from:
+// the change it holds is the models' per pixel, and it lands on the surface the depth map shows.
+// A mesh that lost its UVs (Poisson) has no own colour left to change: the bases go.
 void rerender_projection_depths(Loop& loop) {
   const bool residual = residual_colour(loop.config, loop.current);
   for (std::size_t j = 0; j < loop.projection_cameras.size(); ++j) {
     const int index = static_cast<int>(j);
-    const ProjectionView& view = loop.projection.views()[j];
-    if (view.refined && (residual || !view.base.empty())) {
-      GBuffer g = own_colour_render(loop, loop.projection_cameras[j]);
-      loop.projection.set_depth(index, std::move(g.depth));
-      loop.projection.set_base(index, residual ? std::move(g.color) : Image());
-    } else {
-      loop.projection.set_depth(index, loop.renderer->render(loop.projection_cameras[j]).depth);
-    }
+    loop.projection.set_depth(index, loop.renderer->render(loop.projection_cameras[j]).depth);
+    if (!residual && !loop.projection.views()[j].base.empty()) loop.projection.set_base(index, {});
   }
 }
 
@@ -240,15 +234,9 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
   for (const CheckpointView& v : checkpoint.views) {
     if (v.record.type == RefineType::kSkip) continue;
     const Image refined = read_raw_image(folder(v).refined_raw());
-    Image depth;
+    Image depth = loop.renderer->render(v.camera).depth;
     Image base;
-    if (residual_colour(loop.config, loop.current)) {
-      GBuffer g = own_colour_render(loop, v.camera);
-      depth = std::move(g.depth);
-      base = std::move(g.color);
-    } else {
-      depth = loop.renderer->render(v.camera).depth;
-    }
+    if (residual_colour(loop.config, loop.current)) base = read_raw_image(folder(v).base_raw());
     project_refined(loop, v.camera, refined, depth, std::move(base));
     if (v.record.order <= checkpoint.last_fusion_order) {
       loop.planner->mark_refined(v.camera);
@@ -341,6 +329,7 @@ void write_view_folder(const Loop& loop, const ViewWork& w, const RefineViewReco
       write_image(dir.refined(), w.refined);
       write_image(dir.depth_prior(), w.g.depth, BitDepth::kFloat);
       write_raw_image(dir.refined_raw(), w.refined);
+      if (!w.base.empty()) write_raw_image(dir.base_raw(), w.base);
       if (w.set_reference) {
         write_raw_image(dir.reference_raw(), *loop.reference);
         write_raw_image(dir.reference_depth_raw(), *loop.reference_depth);
@@ -429,6 +418,14 @@ bool run_view(Loop& loop) {
     w.geometric_n = face_normal_image(w.g, loop.current);
     w.context.geometric_normals = &w.geometric_n;
   }
+  if (residual_colour(loop.config, loop.current)) {
+    // The residual blend's null, on the mesh the view is refined on: the render itself while it
+    // shows the own colour alone (no refined view yet), else a render of it.
+    t0 = Clock::now();
+    w.base = loop.checkpoint.refined_count == 0 ? w.g.color
+                                                : own_colour_render(loop, w.camera).color;
+    rec.seconds["render"] += seconds_since(t0);
+  }
   try {
     t0 = Clock::now();
     refine_texture(loop, w, order);
@@ -457,13 +454,7 @@ bool run_view(Loop& loop) {
 
   // ---- Projection texture and planner.
   t0 = Clock::now();
-  // The residual blend's null: the render before this view, when it showed the own colour alone
-  // (no refined view yet), else a render of it; a fused view's is re-rendered below.
-  Image base;
-  if (residual_colour(loop.config, loop.current) && !w.fused) {
-    base = loop.checkpoint.refined_count == 0 ? w.g.color : own_colour_render(loop, w.camera).color;
-  }
-  project_refined(loop, w.camera, w.refined, w.g.depth, std::move(base));
+  project_refined(loop, w.camera, w.refined, w.g.depth, w.base);
   loop.planner->mark_refined(w.camera, w.g.depth);
   if (w.fused) {
     // The planner's visibility maps too are re-rendered from the fused mesh.

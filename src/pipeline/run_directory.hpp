@@ -100,6 +100,8 @@ class ViewFolder {
   // The state a resume reads (raw formats, pipeline/run_state.hpp):
   // the refined RGBA image as the projection texture holds it
   [[nodiscard]] std::filesystem::path refined_raw() const { return dir_ / "refined.rawimg"; }
+  // the render of the mesh's own colour the view was refined from (texture.residual's null)
+  [[nodiscard]] std::filesystem::path base_raw() const { return dir_ / "base.rawimg"; }
   // the reference half of later grids and its depth control (first refined view only)
   [[nodiscard]] std::filesystem::path reference_raw() const { return dir_ / "reference.rawimg"; }
   [[nodiscard]] std::filesystem::path reference_depth_raw() const {

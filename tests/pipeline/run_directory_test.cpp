@@ -61,6 +61,7 @@ TEST(RunDirectory, LayoutNamesEveryFile) {
   EXPECT_EQ(view.normals_pred(), view.path() / "normals_pred.png");
   EXPECT_EQ(view.mesh(), view.path() / "mesh.ply");
   EXPECT_EQ(view.refined_raw(), view.path() / "refined.rawimg");
+  EXPECT_EQ(view.base_raw(), view.path() / "base.rawimg");
   EXPECT_EQ(view.mesh_raw(), view.path() / "mesh.rawmesh");
   EXPECT_EQ(view.displacement_state(), view.path() / "displacement.state");
   // A view folder's files are named the same in the temporary folder an atomic write fills.

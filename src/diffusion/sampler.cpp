@@ -122,6 +122,26 @@ int swap_until_for_share(int steps, double strength, double share) {
   return steps - (start + swaps);
 }
 
+namespace {
+
+// The grid's reference half (columns < left_w) of v ← (z − z_ref)/σ: the exact velocity toward
+// the known reference (header).
+void reference_velocity(const Latent& z, const Latent& z_ref, double sigma, int left_w, Latent& v) {
+  const double inv = 1.0 / sigma;
+  for (int y = 0; y < z.height(); ++y) {
+    for (int x = 0; x < left_w; ++x) {
+      const float* a = z.pixel(y, x);
+      const float* b = z_ref.pixel(y, x);
+      float* o = v.pixel(y, x);
+      for (int k = 0; k < z.channels(); ++k) {
+        o[k] = static_cast<float>((static_cast<double>(a[k]) - static_cast<double>(b[k])) * inv);
+      }
+    }
+  }
+}
+
+}  // namespace
+
 SampleResult sample(const LatentCodec& codec, const VelocityModel& model, const SamplerInput& input,
                     const SamplerOptions& options, const StepCallback& on_step) {
   validate(codec, input, options);
@@ -172,13 +192,14 @@ SampleResult sample(const LatentCodec& codec, const VelocityModel& model, const 
   for (int i = start; i < n; ++i) {
     const double sigma = schedule.sigma(i);
     const double sigma_next = schedule.sigma(i + 1);
-    const Latent v = model.velocity(z, sigma, cond);
+    Latent v = model.velocity(z, sigma, cond);
     if (!same_shape(v, z)) {
       throw BackendError("the velocity model returned a " + std::to_string(v.height()) + "x" +
                          std::to_string(v.width()) + "x" + std::to_string(v.channels()) +
                          " latent for a " + std::to_string(lh) + "x" + std::to_string(lw) + "x" +
                          std::to_string(lc) + " input");
     }
+    if (grid) reference_velocity(z, z_ref, sigma, left_w, v);
     x0_hat = z;
     axpy(-sigma, v, x0_hat);
     axpy(sigma_next - sigma, v, z);  // Euler step of the rectified-flow ODE

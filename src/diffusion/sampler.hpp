@@ -12,6 +12,10 @@
 //   masked blending (paper eq. 4) while step ≤ blend_until_step:  z ← m̃ ⊙ z + (1 − m̃) ⊙ z̃,
 //     m̃ = the refinement mask area-resized to the latent (1 = refine, 0 = keep the reference);
 //   the two-view grid reset: the reference (left) half of z ← the left half of z̃, every step.
+// On the grid the reference half's velocity is the exact one toward the encoded reference,
+// v = (z − z_ref)/σ (x̂0 = z_ref there), not the model's: that half is known, the model's estimate
+// of it was only ever used through the swap's low-pass near the seam, and a model may then skip it
+// (models/velocity_model.hpp; the built-in prior computes the current half alone, half the work).
 // One ε per step serves the swap, the blend and the reset (drawn fresh every step by default, as
 // the authors do; with fresh_noise = false the start noise is reused).
 //

@@ -411,7 +411,7 @@ PatchPriorVelocity::~PatchPriorVelocity() = default;
 int PatchPriorVelocity::patch_count() const { return impl_->n; }
 int PatchPriorVelocity::channels() const { return impl_->c; }
 
-Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
+Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma, int first_column) const {
   const Impl& m = *impl_;
   const int p = m.p;
   if (x_t.channels() != m.c) {
@@ -424,6 +424,10 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
                      std::to_string(p));
   }
   if (!(sigma > 0.0 && sigma <= 1.0)) throw InputError("patch prior: σ must be in (0, 1]");
+  if (first_column < 0 || first_column >= x_t.width()) {
+    throw InputError("patch prior: first column " + std::to_string(first_column) +
+                     " outside the latent's " + std::to_string(x_t.width()));
+  }
 
   const int h = x_t.height();
   const int w = x_t.width();
@@ -436,7 +440,8 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
     }
   };
 
-  Latent x0(h, w, c);
+  // Columns before first_column keep x_t (overwritten below where computed).
+  Latent x0 = x_t;
   RowMatrixF means;
   std::vector<std::pair<int, int>> pos;
   if (options_.aggregation == PatchAggregation::centre) {
@@ -447,14 +452,14 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
       const int y1 = std::min(h, y0 + kChunkRows);
       pos.clear();
       for (int y = y0; y < y1; ++y) {
-        for (int x = 0; x < w; ++x) {
+        for (int x = first_column; x < w; ++x) {
           pos.emplace_back(std::clamp(y - half, 0, h - p), std::clamp(x - half, 0, w - p));
         }
       }
       posterior(pos, means);
       std::size_t r = 0;
       for (int y = y0; y < y1; ++y) {
-        for (int x = 0; x < w; ++x, ++r) {
+        for (int x = first_column; x < w; ++x, ++r) {
           const auto [qy, qx] = pos[r];
           const float* src =
               means.row(static_cast<Eigen::Index>(r)).data() + ((y - qy) * p + (x - qx)) * c;
@@ -469,7 +474,7 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
   // Posterior means are computed
   // in parallel per chunk of position rows, then added serially, so the sum order is fixed.
   const std::vector<int> ys = grid_positions(h, p, options_.stride);
-  const std::vector<int> xs = grid_positions(w, p, options_.stride);
+  const std::vector<int> xs_all = grid_positions(w, p, options_.stride);
   // Per-axis weights of each grid position (the tent's first and last positions differ).
   const auto axis_windows = [&](const std::vector<int>& qs) {
     std::vector<std::vector<double>> out;
@@ -481,7 +486,15 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
     return out;
   };
   const std::vector<std::vector<double>> wins_y = axis_windows(ys);
-  const std::vector<std::vector<double>> wins_x = axis_windows(xs);
+  const std::vector<std::vector<double>> wins_x_all = axis_windows(xs_all);
+  // The positions (and their windows) whose patch covers a column from first_column on.
+  std::vector<int> xs;
+  std::vector<std::vector<double>> wins_x;
+  for (std::size_t i = 0; i < xs_all.size(); ++i) {
+    if (xs_all[i] + p <= first_column) continue;
+    xs.push_back(xs_all[i]);
+    wins_x.push_back(wins_x_all[i]);
+  }
   std::vector<double> acc(x0.size(), 0.0);
   std::vector<double> hits(static_cast<std::size_t>(h) * static_cast<std::size_t>(w), 0.0);
   constexpr std::size_t kChunkRows = 8;
@@ -519,6 +532,7 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
   }
   auto out = x0.data();
   for (std::size_t i = 0; i < hits.size(); ++i) {
+    if (static_cast<int>(i % static_cast<std::size_t>(w)) < first_column) continue;
     const double inv = 1.0 / hits[i];
     for (int k = 0; k < c; ++k) {
       const std::size_t j = i * static_cast<std::size_t>(c) + static_cast<std::size_t>(k);
@@ -529,8 +543,11 @@ Latent PatchPriorVelocity::x0_estimate(const Latent& x_t, double sigma) const {
 }
 
 Latent PatchPriorVelocity::velocity(const Latent& x_t, double sigma,
-                                    const Conditioning& /*conditioning*/) const {
-  const Latent x0 = x0_estimate(x_t, sigma);
+                                    const Conditioning& conditioning) const {
+  // On the two-view grid the sampler replaces the reference half's velocity: the current half
+  // alone (x̂0 = x_t, v = 0, before it).
+  const int first = conditioning.layout.columns == 2 ? x_t.width() / 2 : 0;
+  const Latent x0 = x0_estimate(x_t, sigma, first);
   Latent v(x_t.height(), x_t.width(), x_t.channels());
   auto vd = v.data();
   auto xd = x_t.data();

@@ -116,13 +116,17 @@ class PatchPriorVelocity final : public VelocityModel {
   PatchPriorVelocity& operator=(const PatchPriorVelocity&) = delete;
 
   // v = (x_t − x̂0)/σ. Throws InputError when x_t has another channel count, is smaller than p,
-  // or σ ∉ (0, 1]. Ignores the conditioning (the prior is unconditional and translation-
-  // equivariant, so the two-view grid needs nothing special).
+  // or σ ∉ (0, 1]. The prior is unconditional and translation-equivariant; of the conditioning
+  // only the layout counts: on the two-view grid (columns = 2) only the current (right) half is
+  // computed, v = 0 on the reference half, which the sampler replaces (models/velocity_model.hpp).
   [[nodiscard]] Latent velocity(const Latent& x_t, double sigma,
                                 const Conditioning& conditioning) const override;
 
-  // x̂0 = E[x0 | x_t] as described above. Same preconditions.
-  [[nodiscard]] Latent x0_estimate(const Latent& x_t, double sigma) const;
+  // x̂0 = E[x0 | x_t] as described above, on the columns from `first_column` on: every position
+  // whose patch covers one of them is computed, so those columns are bit for bit what the whole
+  // latent's estimate gives them; the columns before it are x_t. Same preconditions, and
+  // 0 ≤ first_column < width.
+  [[nodiscard]] Latent x0_estimate(const Latent& x_t, double sigma, int first_column = 0) const;
 
   [[nodiscard]] int patch_count() const;
   [[nodiscard]] int channels() const;

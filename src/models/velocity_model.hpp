@@ -37,6 +37,9 @@ class VelocityModel {
   // v(x_t, σ, conditioning): same shape as x_t. Implementations may keep caches between calls
   // (mutable members); a single instance is called by one sampler at a time unless it documents
   // otherwise. Throws InputError on a latent of the wrong channel count, BackendError on failure.
+  // With layout.columns = 2 the sampler (diffusion/sampler.hpp) replaces the reference half's
+  // velocity by the exact one toward the encoded reference, so a model may leave that half's
+  // values unspecified and compute only what the current half needs.
   [[nodiscard]] virtual Latent velocity(const Latent& x_t, double sigma,
                                         const Conditioning& conditioning) const = 0;
 };

@@ -161,6 +161,36 @@ TEST(Sampler, GridReferenceHalfIsAlwaysTheNoisedReference) {
   }
 }
 
+// What a model returns on the grid's reference half is not used: the sampler puts the exact
+// velocity toward the encoded reference there (sampler.hpp).
+class LeftHalfGarbage final : public VelocityModel {
+ public:
+  [[nodiscard]] Latent velocity(const Latent& x_t, double sigma,
+                                const Conditioning& cond) const override {
+    Latent v = (0.5 / sigma) * x_t;
+    if (cond.layout.columns == 2) {
+      for (int y = 0; y < v.height(); ++y) {
+        for (int x = 0; x < v.width() / 2; ++x) v.at(y, x, 1) = 1e6f * static_cast<float>(x + y);
+      }
+    }
+    return v;
+  }
+};
+
+TEST(Sampler, GridReferenceHalfVelocityIsTheExactOne) {
+  const PixelCodec codec;
+  SamplerInput in;
+  in.image = pattern(16, 24, 1.0);
+  in.reference = pattern(16, 24, 0.0);
+  in.depth = Image(16, 24, 1, 0.25f);
+  in.reference_depth = Image(16, 24, 1, 0.75f);
+  SpyModel spy;
+  const SampleResult a = sample(codec, spy, in, {});
+  const LeftHalfGarbage garbage;
+  const SampleResult b = sample(codec, garbage, in, {});
+  EXPECT_EQ(max_abs_diff(a.image, b.image), 0.0);
+}
+
 TEST(Sampler, SwapFollowsStepsBelowNMinusTStop) {
   // With the start noise reused, the spy's inputs let the test replay each step: the Euler step
   // from call k − 1 (v = 0.5 x/σ), then, iff step i < N − t_stop, z ← G*z + (δ − G)*z̃ with

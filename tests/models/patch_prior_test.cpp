@@ -220,6 +220,53 @@ TEST(PatchPrior, DeterministicAndThreadCountIndependent) {
   }
 }
 
+// The two-view grid's current half alone (velocity_model.hpp): every column from the first one
+// asked for is bit for bit the whole latent's, the columns before it are x_t (v = 0), for every
+// aggregation, fast and exact search.
+TEST(PatchPrior, CurrentHalfAloneIsTheWholeEstimateThere) {
+  const Latent x0 = procedural_texture(32);
+  const std::vector<Latent> exemplars = self_exemplars(x0, std::vector<int>{2}, 7);
+  Latent wide(32, 48, 3);
+  for (int y = 0; y < 32; ++y) {
+    for (int x = 0; x < 48; ++x) {
+      for (int c = 0; c < 3; ++c) wide.at(y, x, c) = x0.at(y, (x * 7) % 32, c);
+    }
+  }
+  const Latent xt = noised(wide, gaussian(32, 48, 3, 5u), 0.4);
+  for (PatchAggregation agg :
+       {PatchAggregation::centre, PatchAggregation::average, PatchAggregation::tent}) {
+    for (PatchSearch search : {PatchSearch::exact, PatchSearch::fast}) {
+      PatchPriorOptions o;
+      o.search = search;
+      o.aggregation = agg;
+      o.stride = agg == PatchAggregation::centre ? 1 : 3;
+      const PatchPriorVelocity prior(exemplars, o);
+      const Latent whole = prior.x0_estimate(xt, 0.4);
+      const Latent half = prior.x0_estimate(xt, 0.4, 24);
+      std::int64_t differ = 0;
+      for (int y = 0; y < 32; ++y) {
+        for (int x = 0; x < 48; ++x) {
+          for (int c = 0; c < 3; ++c) {
+            const float want = x < 24 ? xt.at(y, x, c) : whole.at(y, x, c);
+            differ += half.at(y, x, c) != want ? 1 : 0;
+          }
+        }
+      }
+      EXPECT_EQ(differ, 0) << "aggregation " << static_cast<int>(agg) << ", search "
+                           << static_cast<int>(search);
+      // The velocity on the grid layout: the current half's, 0 on the reference half.
+      Conditioning grid;
+      grid.layout.columns = 2;
+      const Latent v = prior.velocity(xt, 0.4, grid);
+      EXPECT_EQ(v.at(5, 3, 0), 0.0f);
+      EXPECT_FLOAT_EQ(v.at(5, 30, 1), (xt.at(5, 30, 1) - whole.at(5, 30, 1)) / 0.4f);
+    }
+  }
+  const PatchPriorVelocity prior(exemplars, {});
+  EXPECT_THROW((void)prior.x0_estimate(xt, 0.4, 48), InputError);
+  EXPECT_THROW((void)prior.x0_estimate(xt, 0.4, -1), InputError);
+}
+
 TEST(PatchPrior, StrideCoversEveryPixel) {
   const Latent x0 = random_texture(23, 19, 3, 13u);
   const std::vector<Latent> exemplars = {x0};

@@ -71,6 +71,13 @@ void check_depth(const Camera& camera, const Image& depth) {
 
 bool finite(double v) { return std::isfinite(v); }
 
+void check_index(int index, std::size_t views) {
+  if (index < 0 || static_cast<std::size_t>(index) >= views) {
+    throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
+                     std::to_string(views) + " views)");
+  }
+}
+
 // Catmull-Rom weights of the taps at −1, 0, 1, 2 for a sample at fraction t ∈ [0, 1) past tap 0
 // (the cubic convolution kernel with a = −1/2, Keys 1981, eq. 15): reproduces linear images
 // exactly, like bilinear, and keeps more of the frequencies near Nyquist.
@@ -239,10 +246,7 @@ void ProjectionTexture::set_delta(std::size_t index) {
 }
 
 void ProjectionTexture::set_image(int index, Image image, bool refined, Image base) {
-  if (index < 0 || index >= static_cast<int>(views_.size())) {
-    throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
-                     std::to_string(views_.size()) + " views)");
-  }
+  check_index(index, views_.size());
   ProjectionView& v = views_[static_cast<std::size_t>(index)];
   check_image(v.camera, image);
   if (!base.empty()) check_image(v.camera, base);
@@ -253,10 +257,7 @@ void ProjectionTexture::set_image(int index, Image image, bool refined, Image ba
 }
 
 void ProjectionTexture::set_base(int index, Image base) {
-  if (index < 0 || index >= static_cast<int>(views_.size())) {
-    throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
-                     std::to_string(views_.size()) + " views)");
-  }
+  check_index(index, views_.size());
   ProjectionView& v = views_[static_cast<std::size_t>(index)];
   if (!base.empty()) check_image(v.camera, base);
   v.base = std::move(base);
@@ -264,10 +265,7 @@ void ProjectionTexture::set_base(int index, Image base) {
 }
 
 void ProjectionTexture::set_depth(int index, Image depth) {
-  if (index < 0 || index >= static_cast<int>(views_.size())) {
-    throw InputError("projection texture: view index " + std::to_string(index) + " out of range (" +
-                     std::to_string(views_.size()) + " views)");
-  }
+  check_index(index, views_.size());
   ProjectionView& v = views_[static_cast<std::size_t>(index)];
   check_depth(v.camera, depth);
   v.depth = std::move(depth);

@@ -7,6 +7,8 @@
 #include <array>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 
 namespace e3d::testing_cli {
@@ -44,5 +46,17 @@ inline std::string quoted(const std::filesystem::path& p) { return "'" + p.strin
 
 // The short name the CLI tests build their command lines with.
 inline std::string q(const std::filesystem::path& p) { return quoted(p); }
+
+// A file's bytes ("" when it cannot be read).
+inline std::string read_text(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {(std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()};
+}
+
+// refine options for a run of a second or two: one 64² view, 4 sampler steps, a small export.
+inline const std::string kTinyRefine =
+    " --resolution 64 --max-views 1 --set run.backend=builtin --set views.candidates=20"
+    " --set views.scoring_resolution=64 --set sampler.steps=4 --set fusion.points=20000"
+    " --set fusion.octree_depth=5 --set export.faces=1000 --set export.resolution=128";
 
 }  // namespace e3d::testing_cli

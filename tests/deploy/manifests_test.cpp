@@ -29,15 +29,8 @@ using nlohmann::json;
 const fs::path kDeploy = fs::path(E3D_SOURCE_DIR) / "deploy";
 const fs::path kBox = fs::path(E3D_TEST_DATA_DIR) / "BoxTextured" / "BoxTextured.glb";
 
-const std::string kTiny =
-    " --resolution 64 --max-views 1 --set run.backend=builtin --set views.candidates=20"
-    " --set views.scoring_resolution=64 --set sampler.steps=4 --set fusion.points=20000"
-    " --set fusion.octree_depth=5 --set export.faces=1000 --set export.resolution=128";
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {(std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()};
-}
+using e3d::testing_cli::read_text;
+const std::string& kTiny = e3d::testing_cli::kTinyRefine;
 
 void write_text(const fs::path& p, const std::string& text, bool executable = false) {
   fs::create_directories(p.parent_path());

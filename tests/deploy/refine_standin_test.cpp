@@ -37,6 +37,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing_cli::CliRun;
 using testing_cli::q;
+using testing_cli::read_text;
 using testing_worker::WorkerProcess;
 
 // Small and fast: 128 px views, four sampler steps, a small Poisson fusion and export.
@@ -47,12 +48,6 @@ const std::string kArgs =
 
 fs::path spot() { return fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj"; }
 
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // Disparity control computed here from the render's depth, independently of the library's
 // render/depth_control.cpp: 1/z normalized over the finite depths, background 0.

@@ -154,7 +154,7 @@ void seed_projection(Loop& loop) {
     RenderOptions ro;
     ro.supersample = true;
     const GBuffer g = loop.renderer->render(cam, ro);
-    loop.projection.add_view({cam, g.color, g.depth, false, {}});
+    loop.projection.add_view({cam, g.color, g.depth, false});
     loop.projection_cameras.push_back(cam);
   }
 }
@@ -178,7 +178,7 @@ GBuffer own_colour_render(const Loop& loop, const Camera& cam) {
 // by seed_projection), or is added as a new one, with `base` (empty or the own colour it was
 // refined from; see residual_colour).
 void project_refined(Loop& loop, const Camera& cam, const Image& refined, const Image& depth,
-                     Image base) {
+                     const Image& base) {
   const auto same_camera = [&](const Camera& c) {
     return c.width == cam.width && c.height == cam.height &&
            std::abs(c.yaw_deg - cam.yaw_deg) < 1e-9 && std::abs(c.pitch_deg - cam.pitch_deg) < 1e-9;
@@ -188,10 +188,10 @@ void project_refined(Loop& loop, const Camera& cam, const Image& refined, const 
     if (same_camera(loop.projection_cameras[j])) index = static_cast<int>(j);
   }
   if (index < 0) {
-    loop.projection.add_view({cam, refined, depth, true, std::move(base)});
+    loop.projection.add_view({cam, refined, depth, true}, base);
     loop.projection_cameras.push_back(cam);
   } else {
-    loop.projection.set_image(index, refined, true, std::move(base));
+    loop.projection.set_image(index, refined, true, base);
   }
 }
 
@@ -204,7 +204,7 @@ void rerender_projection_depths(Loop& loop) {
   for (std::size_t j = 0; j < loop.projection_cameras.size(); ++j) {
     const int index = static_cast<int>(j);
     loop.projection.set_depth(index, loop.renderer->render(loop.projection_cameras[j]).depth);
-    if (!residual && !loop.projection.views()[j].base.empty()) loop.projection.set_base(index, {});
+    if (!residual && loop.projection.has_base(index)) loop.projection.set_base(index, {});
   }
 }
 
@@ -237,7 +237,7 @@ void restore_loop(Loop& loop, const RunCheckpoint& checkpoint) {
     Image depth = loop.renderer->render(v.camera).depth;
     Image base;
     if (residual_colour(loop.config, loop.current)) base = read_raw_image(folder(v).base_raw());
-    project_refined(loop, v.camera, refined, depth, std::move(base));
+    project_refined(loop, v.camera, refined, depth, base);
     if (v.record.order <= checkpoint.last_fusion_order) {
       loop.planner->mark_refined(v.camera);
     } else {

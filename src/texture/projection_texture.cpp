@@ -207,31 +207,31 @@ ProjectionTexture::Frame ProjectionTexture::make_frame(const Camera& camera,
   return f;
 }
 
-int ProjectionTexture::add_view(ProjectionView view) {
+int ProjectionTexture::add_view(ProjectionView view, const Image& base) {
   check_camera(view.camera);
   check_image(view.camera, view.image);
   check_depth(view.camera, view.depth);
-  if (!view.base.empty()) check_image(view.camera, view.base);
+  if (!base.empty()) check_image(view.camera, base);
   frames_.push_back(make_frame(view.camera, options_.depth_tolerance_pixels));
   views_.push_back(std::move(view));
   deltas_.emplace_back();
-  set_delta(views_.size() - 1);
+  set_delta(views_.size() - 1, base);
   return static_cast<int>(views_.size()) - 1;
 }
 
 // Δ_j's image (header, residual blend): the change of straight colour where the base covers at
 // least kMinCoverage of the pixel and the image has colour, with the base's alpha; (0, 0, 0, 0)
 // elsewhere. Empty for a view without a base.
-void ProjectionTexture::set_delta(std::size_t index) {
+void ProjectionTexture::set_delta(std::size_t index, const Image& base) {
   const ProjectionView& v = views_[index];
   Image& d = deltas_[index];
-  if (v.base.empty()) {
+  if (base.empty()) {
     d = Image();
     return;
   }
   d = Image(v.image.height(), v.image.width(), 4, 0.0f);
   const float* a = v.image.data().data();
-  const float* b = v.base.data().data();
+  const float* b = base.data().data();
   float* o = d.data().data();
   const auto floor = static_cast<float>(options_.residual_floor);
   for (std::size_t p = 0; p < v.image.pixel_count(); ++p) {
@@ -245,23 +245,25 @@ void ProjectionTexture::set_delta(std::size_t index) {
   }
 }
 
-void ProjectionTexture::set_image(int index, Image image, bool refined, Image base) {
+void ProjectionTexture::set_image(int index, Image image, bool refined, const Image& base) {
   check_index(index, views_.size());
   ProjectionView& v = views_[static_cast<std::size_t>(index)];
   check_image(v.camera, image);
   if (!base.empty()) check_image(v.camera, base);
   v.image = std::move(image);
   v.refined = refined;
-  v.base = std::move(base);
-  set_delta(static_cast<std::size_t>(index));
+  set_delta(static_cast<std::size_t>(index), base);
 }
 
-void ProjectionTexture::set_base(int index, Image base) {
+void ProjectionTexture::set_base(int index, const Image& base) {
   check_index(index, views_.size());
-  ProjectionView& v = views_[static_cast<std::size_t>(index)];
-  if (!base.empty()) check_image(v.camera, base);
-  v.base = std::move(base);
-  set_delta(static_cast<std::size_t>(index));
+  if (!base.empty()) check_image(views_[static_cast<std::size_t>(index)].camera, base);
+  set_delta(static_cast<std::size_t>(index), base);
+}
+
+bool ProjectionTexture::has_base(int index) const {
+  check_index(index, views_.size());
+  return !deltas_[static_cast<std::size_t>(index)].empty();
 }
 
 void ProjectionTexture::set_depth(int index, Image depth) {

@@ -78,9 +78,6 @@ struct ProjectionView {
   Image image;  // camera.height × camera.width × 4, straight-alpha RGBA in [0, 1], finite
   Image depth;  // camera.height × camera.width × 1, view depth in world units, +inf background
   bool refined = false;
-  // Optional (empty: none): the render of the mesh's own colour (its texture) at this camera,
-  // which `image` was refined from — the null of the residual blend (ResidualProjection).
-  Image base;
 };
 
 struct ProjectionOptions {
@@ -114,14 +111,20 @@ class ProjectionTexture final : public SurfaceColorSource {
   // zoom not positive, a non-finite parameter), the image or depth does not have the camera's
   // size and the expected channel count (4 and 1), the image has a non-finite value, or the depth
   // has a NaN or −inf.
-  int add_view(ProjectionView view);
+  // `base` (optional, empty: none) is the render of the mesh's own colour at this camera that
+  // `view.image` was refined from, the null of the residual blend (ResidualProjection); only the
+  // change it implies is kept (image − base, one image), and it is refused as add_view refuses
+  // an image.
+  int add_view(ProjectionView view, const Image& base = {});
   // Replaces view `index`'s image (same size and 4 channels), refined flag and base (empty:
   // none); keeps its depth. Throws InputError for an index out of range or an image or base
   // add_view would refuse.
-  void set_image(int index, Image image, bool refined, Image base = {});
-  // Replaces view `index`'s base (the own colour re-rendered after the mesh moved). Throws
-  // InputError as set_image.
-  void set_base(int index, Image base);
+  void set_image(int index, Image image, bool refined, const Image& base = {});
+  // Replaces view `index`'s base (empty: none, the view then adds no change). Throws InputError
+  // as set_image.
+  void set_base(int index, const Image& base);
+  // Whether view `index` has a base (so a change for the residual blend).
+  [[nodiscard]] bool has_base(int index) const;
   // Replaces view `index`'s depth map (same size, 1 channel), e.g. after the mesh changed.
   // Throws InputError for an index out of range or a depth map add_view would refuse.
   void set_depth(int index, Image depth);
@@ -162,7 +165,7 @@ class ProjectionTexture final : public SurfaceColorSource {
   static void catmull_rom(const Image& image, const Image& depth, const Frame& fr, float ax,
                           float ay, int x0, int y0, float z, float gx, float gy, bool residual,
                           float rgb[3]);
-  void set_delta(std::size_t index);
+  void set_delta(std::size_t index, const Image& base);
 
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;

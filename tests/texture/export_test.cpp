@@ -171,7 +171,7 @@ struct RoundTrip {
       for (const double yaw : {0.0, 90.0, 180.0, 270.0}) {
         const Camera cam = fit_camera(spot.mesh, yaw, pitch, view_size, view_size);
         GBuffer g = renderer->render(cam);
-        projection.add_view({cam, std::move(g.color), std::move(g.depth), true, {}});
+        projection.add_view({cam, std::move(g.color), std::move(g.depth), true});
       }
     }
   }

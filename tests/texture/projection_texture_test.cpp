@@ -45,7 +45,7 @@ Image flat_image(const GBuffer& g, const Eigen::Vector3f& rgb) {
 ProjectionView view_of(const MeshRenderer& renderer, const Camera& cam, const Eigen::Vector3f& rgb,
                        bool refined) {
   const GBuffer g = renderer.render(cam);
-  return {cam, flat_image(g, rgb), g.depth, refined, {}};
+  return {cam, flat_image(g, rgb), g.depth, refined};
 }
 
 void expect_rgba(const Eigen::Vector4f& got, const Eigen::Vector4f& want, float tol) {
@@ -105,7 +105,7 @@ TEST(Projection, OneRefinedViewGivesItsImageExactly) {
     }
   }
   ProjectionTexture tex;
-  EXPECT_EQ(tex.add_view({cam, image, g.depth, true, {}}), 0);
+  EXPECT_EQ(tex.add_view({cam, image, g.depth, true}), 0);
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   const double depth = 1.5;  // the plane z = 0 seen from z = 1.5
   for (const auto& [px, py] : {std::pair{20.5, 30.5}, {40.5, 12.5}, {20.75, 30.25}}) {
@@ -182,7 +182,7 @@ TEST(ProjectionCubic, QuadraticImagesComeBackExactlyInsideTheSurface) {
   ASSERT_EQ(g.foreground.at(30, 4), 0.0f);
   const Image image = quadratic_image(g);
   ProjectionTexture tex;
-  tex.add_view({cam, image, g.depth, true, {}});
+  tex.add_view({cam, image, g.depth, true});
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   int checked = 0;
   for (const double px : {8.8, 12.3, 20.5, 27.65, 33.15, 40.9, 47.42, 55.71}) {
@@ -237,7 +237,7 @@ TEST(ProjectionCubic, FootprintTouchingTheSilhouetteFallsBackToBilinear) {
   const GBuffer g = renderer.render(cam);
   const Image image = quadratic_image(g);
   ProjectionTexture tex;
-  tex.add_view({cam, image, g.depth, true, {}});
+  tex.add_view({cam, image, g.depth, true});
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   // Right edge: fx = px − ½ ∈ [57, 58) puts the bilinear taps on columns 57, 58 (on the quad)
   // and the cubic's on 56 … 59 (59 is background). Left edge: fx ∈ [5, 6): bilinear 5, 6, cubic
@@ -342,7 +342,7 @@ TEST(Projection, SilhouetteTexelsTakeTheObjectColourNotTheBackground) {
     ASSERT_EQ(g.foreground.at(30, 59), 0.0f);
     ASSERT_NEAR(g.color.at(30, 58, 3), supersample ? 0.5f : 1.0f, 1e-6f);
     ProjectionTexture tex;
-    tex.add_view({cam, g.color, g.depth, true, {}});
+    tex.add_view({cam, g.color, g.depth, true});
     for (const float x : {0.499f, 0.495f, 0.49f, 0.0f}) {
       for (const float y : {0.0f, 0.3f, -0.499f}) {
         SCOPED_TRACE(::testing::Message() << "ss " << supersample << " x " << x << " y " << y);
@@ -518,7 +518,7 @@ RoundTrip spot_round_trip(int size, bool supersample) {
   for (const auto& [yaw, pitch] : main_views()) {
     const Camera cam = fit_camera(spot, yaw, pitch, size, size);
     const GBuffer g = textured.render(cam, {.supersample = supersample});
-    tex.add_view({cam, g.color, g.depth, true, {}});
+    tex.add_view({cam, g.color, g.depth, true});
   }
   Mesh bare = spot;
   bare.uvs.clear();
@@ -622,28 +622,28 @@ TEST(Projection, RejectsMismatchedViews) {
   const Image rgba(16, 16, 4, 1.0f);
   const Image depth(16, 16, 1, 1.0f);
   ProjectionTexture tex;
-  EXPECT_THROW(tex.add_view({cam, Image(16, 15, 4), depth, true, {}}), InputError);
-  EXPECT_THROW(tex.add_view({cam, Image(16, 16, 3), depth, true, {}}), InputError);
-  EXPECT_THROW(tex.add_view({cam, Image(), depth, true, {}}), InputError);
-  EXPECT_THROW(tex.add_view({cam, rgba, Image(8, 8, 1), true, {}}), InputError);
-  EXPECT_THROW(tex.add_view({cam, rgba, Image(16, 16, 3), true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(16, 15, 4), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(16, 16, 3), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, Image(), depth, true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(8, 8, 1), true}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, Image(16, 16, 3), true}), InputError);
   Image nan_image = rgba;
   nan_image.at(3, 4, 1) = kNaN;
-  EXPECT_THROW(tex.add_view({cam, nan_image, depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, nan_image, depth, true}), InputError);
   Image nan_depth = depth;
   nan_depth.at(5, 5) = kNaN;
-  EXPECT_THROW(tex.add_view({cam, rgba, nan_depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({cam, rgba, nan_depth, true}), InputError);
   Camera bad = cam;
   bad.half_extent = 0.0;
-  EXPECT_THROW(tex.add_view({bad, rgba, depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
   bad = cam;
   bad.yaw_deg = std::nan("");
-  EXPECT_THROW(tex.add_view({bad, rgba, depth, true, {}}), InputError);
+  EXPECT_THROW(tex.add_view({bad, rgba, depth, true}), InputError);
   EXPECT_TRUE(tex.views().empty());
 
   Image background_depth = depth;
   background_depth.at(0, 0) = std::numeric_limits<float>::infinity();  // +inf is the background
-  EXPECT_EQ(tex.add_view({cam, rgba, background_depth, false, {}}), 0);
+  EXPECT_EQ(tex.add_view({cam, rgba, background_depth, false}), 0);
   EXPECT_THROW(tex.set_image(0, Image(16, 16, 3), true), InputError);
   EXPECT_THROW(tex.set_image(1, rgba, true), InputError);
   EXPECT_THROW(tex.set_image(-1, rgba, true), InputError);
@@ -711,7 +711,7 @@ struct ResidualFixture {
     for (const auto& [yaw, pitch] : main_views()) {
       const Camera cam = fit_camera(spot, yaw, pitch, size, size);
       const GBuffer g = textured.render(cam, {.supersample = true});
-      tex.add_view({cam, model_output(g.color, change), g.depth, true, g.color});
+      tex.add_view({cam, model_output(g.color, change), g.depth, true}, g.color);
     }
   }
 };
@@ -816,7 +816,7 @@ TEST(ResidualProjection, PartlyCoveredPixelsChangeTheirStraightColour) {
   for (int x = 0; x < 64; ++x) partly += base.at(32, x, 3) > 0.0f && base.at(32, x, 3) < 1.0f;
   ASSERT_GT(partly, 0);
   ProjectionTexture tex;
-  tex.add_view({cam, image, g.depth, true, base});
+  tex.add_view({cam, image, g.depth, true}, base);
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   const std::vector<Eigen::Vector4f> want = {{0.2f, 0.2f, 0.2f, 1.0f}};
   for (const Eigen::Vector3f& p : {Eigen::Vector3f(0.0f, 0.0f, 0.0f),
@@ -827,7 +827,9 @@ TEST(ResidualProjection, PartlyCoveredPixelsChangeTheirStraightColour) {
     expect_rgba(out[0], want[0], 1e-5f);
   }
   // Without a base the view changes nothing (it has no null to measure a change against).
+  EXPECT_TRUE(tex.has_base(0));
   tex.set_base(0, Image());
+  EXPECT_FALSE(tex.has_base(0));
   std::vector<Eigen::Vector4f> out(1);
   const Eigen::Vector3f p(0.0f, 0.0f, 0.0f);
   tex.colors(std::span(&p, 1), std::span(&n, 1), out, ProjectionTexture::Blend::kResidual);

@@ -94,6 +94,13 @@ struct RefineConfig {
     // changes nothing) or on the surface its shading normals show ("shading": the facets of a
     // coarse mesh go too; bench/RESULTS.md has both on spot).
     std::string detail_surface = "faces";
+    // With detail_surface "faces", what a view's detail normals are measured against: "render",
+    // the model's detail normals of the render the view was refined from (the relief of what the
+    // refinement changed: a view whose texture did not change asks for no height, and decals the
+    // input already had are not embossed); "flat", the flat normal (the refined image's whole
+    // relief is added). Built-in full at 256 px on spot / fuze / the truck, Chamfer above LQ's:
+    // flat +0.3 / +1.2 / +4.9%, render +0.0 / +0.4 / +0.8% (bench/RESULTS.md).
+    std::string detail_null = "render";
     DisplacementOptions displacement;
     FusionOptions poisson;  // the loop sets its seed per view and one thread (refine.cpp)
   } fusion;

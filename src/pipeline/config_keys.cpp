@@ -423,6 +423,11 @@ std::vector<Entry> make_entries() {
       {"faces", "shading"},
       "displacement: the built-in relief is added to the mesh's faces (a flat relief changes "
       "nothing) or to the surface its shading normals show (removes facets too)"));
+  t.push_back(choice_entry(
+      "fusion.detail_null", [](Config & c) -> auto& { return c.fusion.detail_null; },
+      {"render", "flat"},
+      "displacement, faces: the built-in relief is measured against the relief of the render "
+      "the view was refined from (only what the refinement changed) or against flat (all of it)"));
   t.push_back(float_entry(
       "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.displacement.min_cosine; },
       0.0, 1.0, "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));

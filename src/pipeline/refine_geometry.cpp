@@ -73,6 +73,15 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   auto t0 = Clock::now();
   w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
   if (displacement_fusion(config)) {
+    if (loop.backend->normals_kind() == NormalsKind::kDetail &&
+        config.fusion.detail_surface == "faces" && config.fusion.detail_null == "render") {
+      // The null of the detail residual: the same model's detail normals of the render the
+      // view was refined from (displace below). Same input, same normals: a view whose image
+      // did not change moves nothing.
+      w.pred_null = w.refined_rgb == w.render_rgb
+                        ? w.pred
+                        : loop.backend->predict_normals(w.render_rgb, g.foreground, w.context);
+    }
     // No L0 base and no blend: the displacement reads the prediction itself, and L0 smoothing
     // alone took 2.8–3.8 s of a 1024² view (bench_displacement).
     rec.seconds["normals"] = seconds_since(t0);
@@ -118,7 +127,8 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   // surface normals the mesh's own surface (its face normals, not its interpolated shading: a
   // coarse mesh's shading bends across flat faces, and a residual against it would bend a flat
   // face the other way and never see the facets a smooth target removes), for detail normals the
-  // flat normal. Not the UDN blends of both (DESIGN.md section 6 writes g = ∇(r) − ∇(r₀)): UDN adds
+  // same model's normals of the unrefined render (fusion.detail_null "render": only the relief the
+  // refinement added) or the flat normal ("flat"). Not the UDN blends of both (DESIGN.md section 6 writes g = ∇(r) − ∇(r₀)): UDN adds
   // the prediction's n_xy, not its slope n_xy / n_z, so against the mesh's normals it took a
   // fraction cos² of the tilt's change (a quarter at 60°), and a detail map blended against the
   // mesh's own normals asked to flatten the mesh toward the camera. On a degraded spot at 512 px,
@@ -132,7 +142,8 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
         relief_on_shading(w.g, w.pred, loop.config.fusion.displacement.min_normal_z);
     dv.null_normals = w.geometric_n;
   } else if (loop.backend->normals_kind() == NormalsKind::kDetail) {
-    dv.null_normals = flat_normals(w.pred.height(), w.pred.width());
+    dv.null_normals =
+        w.pred_null.empty() ? flat_normals(w.pred.height(), w.pred.width()) : w.pred_null;
   } else {
     dv.null_normals = w.geometric_n;
   }

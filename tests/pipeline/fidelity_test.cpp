@@ -207,5 +207,34 @@ TEST(Fidelity, IdentityWithGeometryLeavesTheMeshBitIdentical) {
   fs::remove_all(dir);
 }
 
+// The built-in backend with its sampler off (geometry-only: the refined image is the render): its
+// detail normals are measured against its own normals of that render (fusion.detail_null), so no
+// view asks for height and the colour's change is 0 — the input comes back bit for bit.
+TEST(Fidelity, BuiltinGeometryOnlyOnAnUnchangedImageChangesNothing) {
+  const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "builtin_geometry", false);
+  const Mesh input = textured_sphere(sphere_texture(256, 128, 0.05));
+  RefineConfig c = identity_texture_config();
+  c.run.backend = "builtin";
+  c.run.texture_only = false;
+  c.run.geometry_only = true;
+  const RefineResult r = refine_mesh(input, c, dir);
+  int geometry_views = 0;
+  for (const RefineViewRecord& v : r.views) {
+    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+    geometry_views += v.type == RefineType::kSignificant || v.type == RefineType::kMinor;
+  }
+  EXPECT_GE(geometry_views, 4);
+  EXPECT_TRUE(r.mesh.positions == input.positions);
+  EXPECT_TRUE(r.mesh.faces == input.faces);
+  EXPECT_TRUE(same_texture(r.mesh, input));
+  // Against the flat null the same run embosses the sphere's colour pattern.
+  c.fusion.detail_null = "flat";
+  const RefineResult flat = refine_mesh(input, c, dir / "flat");
+  std::int64_t moved = 0;
+  for (const RefineViewRecord& v : flat.views) moved += v.vertices_moved;
+  EXPECT_GT(moved, 0);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace e3d

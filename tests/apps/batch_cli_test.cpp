@@ -227,13 +227,15 @@ TEST_F(BatchCli, AKilledShardResumesToTheSameOutputsAndAChangedFileRedoesItsObje
 }
 
 TEST_F(BatchCli, AnObjectPastItsTimeLimitIsStoppedAndRecordedAndTheOthersFinish) {
-  // "slow" asks for 1024-px views (over a minute each for the built-in sampler even on an idle
-  // machine) through its manifest line; the small one takes a few seconds (6-7 s on the loaded
-  // 2-core machine). The limit, 40 s, stops the first alone, with room for a slow machine.
+  // "slow" asks for eight 1024-px views with the built-in sampler's 30 steps through its manifest
+  // line (minutes on the 2-core machine; with the 4 steps of kTiny it came within a few seconds
+  // of the limit once the sampler skipped the grid's reference half); the small one takes a few
+  // seconds (6-7 s on the loaded 2-core machine). The limit, 40 s, stops the first alone, with
+  // room for a slow machine.
   write_objects({"small", "slow"});
-  write_text(
-      dir_ / "in" / "list.txt",
-      "small.glb\nslow.glb run.resolution=1024 run.max_views=8 views.scoring_resolution=128\n");
+  write_text(dir_ / "in" / "list.txt",
+             "small.glb\nslow.glb run.resolution=1024 run.max_views=8 views.scoring_resolution=128"
+             " sampler.steps=30\n");
   const fs::path out = dir_ / "out";
   const auto r = run_cli("batch " + quoted(dir_ / "in" / "list.txt") + " -o " + quoted(out) +
                          kTiny + " --timeout-per-object 40");

@@ -422,8 +422,8 @@ bool run_view(Loop& loop) {
     // The residual blend's null, on the mesh the view is refined on: the render itself while it
     // shows the own colour alone (no refined view yet), else a render of it.
     t0 = Clock::now();
-    w.base = loop.checkpoint.refined_count == 0 ? w.g.color
-                                                : own_colour_render(loop, w.camera).color;
+    w.base =
+        loop.checkpoint.refined_count == 0 ? w.g.color : own_colour_render(loop, w.camera).color;
     rec.seconds["render"] += seconds_since(t0);
   }
   try {

@@ -88,7 +88,7 @@ struct ViewWork {
   Image render_rgb, refined_rgb, refined;
   Image base;  // the own colour refined from (texture.residual), empty without it
   Image pred, base_n, blend, depth_out, filter;
-  Image pred_null;  // detail normals of the render itself (fusion.detail_null "render")
+  Image pred_null;            // detail normals of the render itself (fusion.detail_null "render")
   Image region, delta_depth;  // displacement fusion: φ and Δz
   Image geometric_n;          // displacement fusion: the current mesh's face normals
   Mesh patch;

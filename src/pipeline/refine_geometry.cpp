@@ -128,13 +128,13 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   // coarse mesh's shading bends across flat faces, and a residual against it would bend a flat
   // face the other way and never see the facets a smooth target removes), for detail normals the
   // same model's normals of the unrefined render (fusion.detail_null "render": only the relief the
-  // refinement added) or the flat normal ("flat"). Not the UDN blends of both (DESIGN.md section 6 writes g = ∇(r) − ∇(r₀)): UDN adds
-  // the prediction's n_xy, not its slope n_xy / n_z, so against the mesh's normals it took a
-  // fraction cos² of the tilt's change (a quarter at 60°), and a detail map blended against the
-  // mesh's own normals asked to flatten the mesh toward the camera. On a degraded spot at 512 px,
-  // reference-geometry closed 48% / 36% of the Chamfer / normal-angle gap with the blends and
-  // 54% / 49% with this; the built-in full refine at 256 px went from 17.18 dB and 28× the LQ's
-  // Chamfer to 20.46 dB and 1.004× (bench/RESULTS.md).
+  // refinement added) or the flat normal ("flat"). Not the UDN blends of both (DESIGN.md section 6
+  // writes g = ∇(r) − ∇(r₀)): UDN adds the prediction's n_xy, not its slope n_xy / n_z, so against
+  // the mesh's normals it took a fraction cos² of the tilt's change (a quarter at 60°), and a
+  // detail map blended against the mesh's own normals asked to flatten the mesh toward the camera.
+  // On a degraded spot at 512 px, reference-geometry closed 48% / 36% of the Chamfer / normal-angle
+  // gap with the blends and 54% / 49% with this; the built-in full refine at 256 px went from 17.18
+  // dB and 28× the LQ's Chamfer to 20.46 dB and 1.004× (bench/RESULTS.md).
   dv.target_normals = w.pred;
   if (loop.backend->normals_kind() == NormalsKind::kDetail &&
       loop.config.fusion.detail_surface == "shading") {

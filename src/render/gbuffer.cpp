@@ -84,7 +84,7 @@ void MeshRenderer::render(const Camera& camera, GBuffer& out, const RenderOption
   const bool residual = options.surface_color != nullptr && options.surface_color->residual();
   const SurfaceColorSource* source =
       impl_->has_uvs && !options.surface_color_over_texture && !residual ? nullptr
-                                                                          : options.surface_color;
+                                                                         : options.surface_color;
   const bool over_texture = source != nullptr && (impl_->has_uvs || residual);
   const int tiles_x = (w + kTile - 1) / kTile;
   const int tiles = tiles_x * ((h + kTile - 1) / kTile);

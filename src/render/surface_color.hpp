@@ -2,7 +2,8 @@
 // SurfaceColorSource: colour of arbitrary surface points, for meshes that carry no UVs or vertex
 // colours (the Poisson meshes of the refinement loop). The renderer asks it for the colour of each
 // hit (RenderOptions::surface_color); the baker asks it for the colour of each texel's surface
-// point, or, for a residual source (below), for the change of each one's own colour. texture/projection_texture.hpp implements it with the view images (DESIGN.md section 7).
+// point, or, for a residual source (below), for the change of each one's own colour.
+// texture/projection_texture.hpp implements it with the view images (DESIGN.md section 7).
 
 #include <Eigen/Core>
 #include <span>

@@ -210,7 +210,8 @@ Mesh bake_into_input_uvs(const Mesh& mesh, const SurfaceColorSource& source,
     target.height = old != nullptr ? old->height() : options.resolution;
     target.wrap = {true, material.wrap_u, material.wrap_v};
     target.faces = std::move(faces_of[m]);
-    const Image baked = bake_target(mesh, normals, target, source, options, s, residual ? 0.0f : 0.5f);
+    const Image baked =
+        bake_target(mesh, normals, target, source, options, s, residual ? 0.0f : 0.5f);
 
     // The renderer shows texel × factor, and the source gives that product: divide the factor
     // out so that the material (kept as it is) shows the baked colour. Colour only: an RGBA

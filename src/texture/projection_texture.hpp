@@ -169,8 +169,8 @@ class ProjectionTexture final : public SurfaceColorSource {
 
   ProjectionOptions options_;
   std::vector<ProjectionView> views_;
-  std::vector<Frame> frames_;   // one per view
-  std::vector<Image> deltas_;   // one per view: image − base where both are covered, or empty
+  std::vector<Frame> frames_;  // one per view
+  std::vector<Image> deltas_;  // one per view: image − base where both are covered, or empty
 };
 
 // The colours of a ProjectionTexture's refined views only: transparent where no refined view

@@ -14,9 +14,9 @@
 #include <string>
 #include <thread>
 
+#include "../temp_dir.hpp"
 #include "io/mesh_io.hpp"
 #include "run_cli.hpp"
-#include "../temp_dir.hpp"
 
 namespace e3d {
 namespace {

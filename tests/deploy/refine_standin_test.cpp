@@ -48,7 +48,6 @@ const std::string kArgs =
 
 fs::path spot() { return fs::path(E3D_EXAMPLES_DIR) / "spot" / "spot.obj"; }
 
-
 // Disparity control computed here from the render's depth, independently of the library's
 // render/depth_control.cpp: 1/z normalized over the finite depths, background 0.
 Image control_rgb(const Image& depth) {

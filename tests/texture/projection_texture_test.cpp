@@ -724,9 +724,8 @@ TEST(ResidualProjection, NoChangeRendersAndBakesTheOwnColourBitForBit) {
   for (const double yaw : {22.5, 200.0}) {
     const Camera cam = fit_camera(f.spot, yaw, 20.0, 96, 96);
     const GBuffer plain = renderer.render(cam, {.supersample = true});
-    const GBuffer over =
-        renderer.render(cam, {.supersample = true, .surface_color = &residual,
-                              .surface_color_over_texture = true});
+    const GBuffer over = renderer.render(
+        cam, {.supersample = true, .surface_color = &residual, .surface_color_over_texture = true});
     EXPECT_TRUE(std::ranges::equal(plain.color.data(), over.color.data())) << "yaw " << yaw;
   }
   // The bake into spot's own UVs returns its texture's colour channels unchanged.
@@ -746,8 +745,8 @@ TEST(ResidualProjection, NoChangeRendersAndBakesTheOwnColourBitForBit) {
   EXPECT_EQ(differ, 0);
   // The absolute blend of the same views resamples the texture: not the same bytes.
   const Mesh absolute = bake_into_input_uvs(f.spot, f.tex, {.padding_passes = 4});
-  EXPECT_FALSE(std::ranges::equal(absolute.materials.at(0).base_color_texture->data(),
-                                  after.data()));
+  EXPECT_FALSE(
+      std::ranges::equal(absolute.materials.at(0).base_color_texture->data(), after.data()));
 }
 
 TEST(ResidualProjection, AChangeIsAddedToTheOwnColour) {
@@ -759,8 +758,8 @@ TEST(ResidualProjection, AChangeIsAddedToTheOwnColour) {
   const MeshRenderer renderer(f.spot);
   const Camera cam = fit_camera(f.spot, 22.5, 20.0, 96, 96);
   const GBuffer plain = renderer.render(cam);
-  const GBuffer over = renderer.render(
-      cam, {.surface_color = &residual, .surface_color_over_texture = true});
+  const GBuffer over =
+      renderer.render(cam, {.surface_color = &residual, .surface_color_over_texture = true});
   std::int64_t fg = 0, changed = 0, kept = 0;
   for (int y = 0; y < 96; ++y) {
     for (int x = 0; x < 96; ++x) {
@@ -819,9 +818,9 @@ TEST(ResidualProjection, PartlyCoveredPixelsChangeTheirStraightColour) {
   tex.add_view({cam, image, g.depth, true}, base);
   const Eigen::Vector3f n(0.0f, 0.0f, 1.0f);
   const std::vector<Eigen::Vector4f> want = {{0.2f, 0.2f, 0.2f, 1.0f}};
-  for (const Eigen::Vector3f& p : {Eigen::Vector3f(0.0f, 0.0f, 0.0f),
-                                   Eigen::Vector3f(0.495f, 0.1f, 0.0f),
-                                   Eigen::Vector3f(-0.3f, -0.495f, 0.0f)}) {
+  for (const Eigen::Vector3f& p :
+       {Eigen::Vector3f(0.0f, 0.0f, 0.0f), Eigen::Vector3f(0.495f, 0.1f, 0.0f),
+        Eigen::Vector3f(-0.3f, -0.495f, 0.0f)}) {
     std::vector<Eigen::Vector4f> out(1);
     tex.colors(std::span(&p, 1), std::span(&n, 1), out, ProjectionTexture::Blend::kResidual);
     expect_rgba(out[0], want[0], 1e-5f);

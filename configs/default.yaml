@@ -48,6 +48,7 @@ sampler:
   strength: backend  # float or backend: SDEdit strength (paper: t_s = 29 of 30; builtin: 0.5)
   swap_until: backend  # int or backend: HFS swap while N − i > this (paper: t_stop = 18)
   filter_sigma: backend  # float or backend: HFS Gaussian σ in latent pixels at latent height 128 (paper: 4)
+  color_fix_sigma: backend  # float or backend: keep the input's colour below this Gaussian σ (latent px at height 128; 0 off, paper)
   blend_until_step: backend  # int or backend: last masked-blend step (authors: 25)
   time_shift: backend  # bool or backend: FLUX's resolution-dependent time shift (builtin: off)
 

@@ -7,7 +7,7 @@
 //             ½, ¼, ⅛ downscales, whose patches are sharper versions of its own structures);
 //   normals   LuminanceReliefPredictor (models/luminance_relief.hpp): band-pass luminance read as
 //             relief, a heuristic stand-in for a learned predictor;
-//   defaults  builtin_sampler_defaults() (registry.hpp).
+//   defaults  builtin_prior_sampler_defaults() (registry.hpp).
 
 #include <utility>
 
@@ -37,7 +37,7 @@ class BuiltinBackend final : public Backend {
 
   const std::string& name() const override { return name_; }
   const LatentCodec& codec() const override { return codec_; }
-  SamplerOptions sampler_defaults() const override { return builtin_sampler_defaults(); }
+  SamplerOptions sampler_defaults() const override { return builtin_prior_sampler_defaults(); }
 
   std::unique_ptr<VelocityModel> velocity_for(const ViewContext& view) const override {
     std::optional<Image> self;

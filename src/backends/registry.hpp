@@ -33,4 +33,10 @@ namespace e3d {
 // and reference backends (whose velocity is exact, so the cheaper schedule loses nothing).
 [[nodiscard]] SamplerOptions builtin_sampler_defaults();
 
+// The built-in patch prior's: builtin_sampler_defaults() with the colour fix on
+// (SamplerOptions::color_fix_sigma). Used by the builtin backend and by remote when it talks to
+// `elevate3d serve`; not by identity and reference, whose velocity is exact and whose output must
+// arrive unchanged.
+[[nodiscard]] SamplerOptions builtin_prior_sampler_defaults();
+
 }  // namespace e3d

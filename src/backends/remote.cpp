@@ -37,7 +37,7 @@ class RemoteBackend final : public Backend {
   const std::string& name() const override { return name_; }
   const LatentCodec& codec() const override { return models_.codec(); }
   SamplerOptions sampler_defaults() const override {
-    return builtin_ ? builtin_sampler_defaults() : SamplerOptions{};
+    return builtin_ ? builtin_prior_sampler_defaults() : SamplerOptions{};
   }
 
   std::unique_ptr<VelocityModel> velocity_for(const ViewContext& view) const override {

@@ -72,6 +72,10 @@ void validate(const LatentCodec& codec, const SamplerInput& in, const SamplerOpt
   if (!(o.filter_sigma > 0.0)) {
     throw InputError("filter sigma must be positive, got " + std::to_string(o.filter_sigma));
   }
+  if (!(o.color_fix_sigma >= 0.0) || !std::isfinite(o.color_fix_sigma)) {
+    throw InputError("colour-fix sigma must be 0 (off) or positive, got " +
+                     std::to_string(o.color_fix_sigma));
+  }
   if (o.filter_reference_height < 1) throw InputError("filter reference height must be positive");
   if (in.image.empty() || in.image.channels() != 3) {
     throw InputError("the image to refine must be H×W×3 RGB, got " + size_text(in.image));
@@ -138,6 +142,15 @@ void reference_velocity(const Latent& z, const Latent& z_ref, double sigma, int 
       }
     }
   }
+}
+
+// The colour fix (SamplerOptions::color_fix_sigma): z ← G_σ * z_ref + (δ − G_σ) * z, the low
+// frequencies of the noise-free reference under the sampled high frequencies. It is NC-SDEdit's
+// swap taken once at σ = 0; as a last step it is the colour correction of diffusion super-
+// resolution (StableSR, Wang et al. 2023, there with a wavelet split rather than a Gaussian).
+Latent restore_low_frequencies(const Latent& z, const Latent& z_ref, double sigma) {
+  const GaussianFilter filter(z.height(), z.width(), z.channels(), sigma);
+  return filter.lowpass(z_ref) + filter.highpass(z);
 }
 
 }  // namespace
@@ -225,6 +238,11 @@ SampleResult sample(const LatentCodec& codec, const VelocityModel& model, const 
     }
   }
 
+  if (!result.cancelled && options.color_fix_sigma > 0.0) {
+    z = restore_low_frequencies(
+        z, z_ref,
+        scale_sigma_to_latent(options.color_fix_sigma, lh, options.filter_reference_height));
+  }
   const Latent& final_latent = result.cancelled ? x0_hat : z;
   const Image decoded = codec.decode(final_latent);
   if (decoded.height() != model_image.height() || decoded.width() != model_image.width()) {

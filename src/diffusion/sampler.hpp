@@ -11,7 +11,9 @@
 // then, in this order within a step,
 //   masked blending (paper eq. 4) while step ≤ blend_until_step:  z ← m̃ ⊙ z + (1 − m̃) ⊙ z̃,
 //     m̃ = the refinement mask area-resized to the latent (1 = refine, 0 = keep the reference);
-//   the two-view grid reset: the reference (left) half of z ← the left half of z̃, every step.
+//   the two-view grid reset: the reference (left) half of z ← the left half of z̃, every step;
+// and after the last step, when color_fix_sigma > 0 (off by default, as in the paper), the colour
+// fix: the final latent's low frequencies are the noise-free reference's.
 // On the grid the reference half's velocity is the exact one toward the encoded reference,
 // v = (z − z_ref)/σ (x̂0 = z_ref there), not the model's: that half is known, the model's estimate
 // of it was only ever used through the swap's low-pass near the seam, and a model may then skip it
@@ -66,6 +68,12 @@ struct SamplerOptions {
   // Last step index whose output is mask-blended (the authors' 25 of 29). Set ≥ N − 1 to blend
   // through the last step, which makes the unmasked region exactly the encoded reference.
   int blend_until_step = 25;
+  // Colour fix after the last step (restore_low_frequencies in sampler.cpp): the final latent's
+  // low frequencies below a Gaussian of this σ (latent pixels at filter_reference_height, scaled
+  // like filter_sigma) are replaced by the encoded reference's, z ← G * z_ref + (δ − G) * z.
+  // 0 = off, the paper's sampler. The built-in backend turns it on (registry.hpp): its patch prior
+  // draws on patches of the whole view, and their colours drift where the input is blurred.
+  double color_fix_sigma = 0.0;
   std::uint64_t seed = 0;
   bool fresh_noise = true;  // a new ε every step (authors) or the start ε reused
   bool time_shift = true;   // FLUX's resolution-dependent shift (μ from the token count)
@@ -112,7 +120,7 @@ struct SampleResult {
 [[nodiscard]] int swap_until_for_share(int steps, double strength, double share = 0.8);
 
 // Runs the sampler. Throws InputError on bad options (steps < 1, strength outside (0, 1],
-// filter σ ≤ 0, filter_reference_height < 1) or inputs (image not H×W×3 or not a multiple of the
+// filter σ ≤ 0, colour-fix σ < 0, filter_reference_height < 1) or inputs (image not H×W×3 or not a multiple of the
 // codec factor, mask/reference/depth of another size); BackendError when the model returns a
 // latent of the wrong shape; whatever the codec or model throw.
 [[nodiscard]] SampleResult sample(const LatentCodec& codec, const VelocityModel& model,

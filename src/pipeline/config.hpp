@@ -72,6 +72,7 @@ struct RefineConfig {
     std::optional<double> strength;
     std::optional<int> swap_until;
     std::optional<double> filter_sigma;
+    std::optional<double> color_fix_sigma;
     std::optional<int> blend_until_step;
     std::optional<bool> time_shift;
   } sampler;

@@ -335,6 +335,11 @@ std::vector<Entry> make_entries() {
       parse_flt("sampler.filter_sigma", 1e-6, 1e6), fmt_flt,
       "HFS Gaussian σ in latent pixels at latent height 128 (paper: 4)"));
   t.push_back(optional_entry(
+      "sampler.color_fix_sigma", "float",
+      [](Config & c) -> auto& { return c.sampler.color_fix_sigma; },
+      parse_flt("sampler.color_fix_sigma", 0.0, 1e6), fmt_flt,
+      "keep the input's colour below this Gaussian σ (latent px at height 128; 0 off, paper)"));
+  t.push_back(optional_entry(
       "sampler.blend_until_step", "int",
       [](Config & c) -> auto& { return c.sampler.blend_until_step; },
       parse_int("sampler.blend_until_step", 0, 1000), fmt_int,

@@ -101,6 +101,7 @@ SamplerOptions sampler_options(const RefineConfig& c, const Backend& backend, Re
   if (c.sampler.steps) o.steps = *c.sampler.steps;
   if (c.sampler.strength) o.strength = *c.sampler.strength;
   if (c.sampler.filter_sigma) o.filter_sigma = *c.sampler.filter_sigma;
+  if (c.sampler.color_fix_sigma) o.color_fix_sigma = *c.sampler.color_fix_sigma;
   if (c.sampler.blend_until_step) o.blend_until_step = *c.sampler.blend_until_step;
   if (c.sampler.time_shift) o.time_shift = *c.sampler.time_shift;
   if (c.sampler.swap_until) {

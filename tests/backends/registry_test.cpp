@@ -104,6 +104,18 @@ TEST(Registry, BuiltinDefaultsSwapTheFirstTwelveExecutedSteps) {
   EXPECT_DOUBLE_EQ(schedule.sigma(start), 0.5);
 }
 
+// The colour fix is the built-in prior's (registry.hpp): identity and reference, which share the
+// built-in schedule, must deliver their exact velocity's result unchanged.
+TEST(Registry, OnlyTheBuiltinPriorFixesColour) {
+  BackendConfig config;
+  config.exemplars = {test_image(20, 24)};
+  EXPECT_GT(make_backend("builtin", config)->sampler_defaults().color_fix_sigma, 0.0);
+  EXPECT_EQ(builtin_prior_sampler_defaults().color_fix_sigma,
+            make_backend("builtin", config)->sampler_defaults().color_fix_sigma);
+  EXPECT_EQ(make_backend("identity", config)->sampler_defaults().color_fix_sigma, 0.0);
+  EXPECT_EQ(builtin_sampler_defaults().color_fix_sigma, 0.0);
+}
+
 TEST(Registry, BuiltinBackendRunsTheSampler) {
   BackendConfig config;
   const Image input = test_image(32, 32);
@@ -158,6 +170,7 @@ TEST(Registry, BuiltinWithAConstantExemplarReturnsThatConstant) {
   const Image input = test_image(32, 32);
   SamplerOptions o = b->sampler_defaults();
   o.steps = 6;
+  o.color_fix_sigma = 0.0;  // the prior's own result (the fix would bring back the input's colour)
   SamplerInput in;
   in.image = input;
   double worst_x0 = 0.0;

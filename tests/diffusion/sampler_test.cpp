@@ -1,5 +1,6 @@
 #include "diffusion/sampler.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -282,6 +283,35 @@ TEST(Sampler, MethodNames) {
   EXPECT_THROW((void)parse_method("ddim"), InputError);
 }
 
+// The colour fix keeps the reference's low frequencies under the sampled high ones: the run with it
+// equals the run without it with its latent's low-pass replaced (a cross-check through the
+// filter), and a change of colour alone — a constant, all low frequency — is undone.
+TEST(Sampler, ColourFixKeepsTheReferenceBelowItsSigma) {
+  const PixelCodec codec;
+  SamplerInput in;
+  in.image = pattern(32, 32, 0.0);
+  Image shifted = pattern(32, 32, 1.0);
+  for (float& v : shifted.data()) v = std::clamp(v + 0.05f, 0.0f, 1.0f);
+  const TargetModel model(codec.encode(shifted));
+  SamplerOptions o{.steps = 10, .strength = 0.6, .method = SamplingMethod::sdedit};
+  const SampleResult plain = sample(codec, model, in, o);
+  o.color_fix_sigma = 2.0;
+  o.filter_reference_height = 32;  // σ = 2 latent pixels at this size
+  const SampleResult fixed = sample(codec, model, in, o);
+  const GaussianFilter g(32, 32, 3, 2.0);
+  const Latent expected = g.lowpass(codec.encode(in.image)) + g.highpass(plain.latent);
+  EXPECT_LT(max_abs_diff(fixed.image, codec.decode(expected)), 1e-5);
+  EXPECT_GT(max_abs_diff(fixed.image, plain.image), 0.02);
+
+  Image brighter = in.image;
+  for (float& v : brighter.data()) v += 0.1f;
+  const TargetModel shift(codec.encode(brighter));
+  const SampleResult undone = sample(codec, shift, in, o);
+  EXPECT_LT(max_abs_diff(undone.image, in.image), 1e-5);
+  o.color_fix_sigma = 0.0;
+  EXPECT_GT(max_abs_diff(sample(codec, shift, in, o).image, in.image), 0.09);
+}
+
 TEST(Sampler, BadInput) {
   const PixelCodec codec;
   SpyModel spy;
@@ -296,6 +326,8 @@ TEST(Sampler, BadInput) {
   EXPECT_THROW((void)run(in, {.strength = -0.2}), InputError);
   EXPECT_THROW((void)run(in, {.filter_sigma = 0.0}), InputError);
   EXPECT_THROW((void)run(in, {.filter_sigma = -4.0}), InputError);
+  EXPECT_THROW((void)run(in, {.color_fix_sigma = -1.0}), InputError);
+  EXPECT_THROW((void)run(in, {.color_fix_sigma = std::nan("")}), InputError);
   SamplerInput bad = in;
   bad.mask = Image(16, 17, 1);
   EXPECT_THROW((void)run(bad, {}), InputError);

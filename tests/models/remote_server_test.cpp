@@ -224,6 +224,8 @@ TEST_F(Serve, RemoteModelsEqualTheInProcessBuiltins) {
   EXPECT_EQ(remote->codec().downsampling_factor(), 1);
   EXPECT_EQ(remote->codec().channels(), 3);
   EXPECT_EQ(remote->sampler_defaults().strength, builtin_sampler_defaults().strength);
+  EXPECT_EQ(remote->sampler_defaults().color_fix_sigma,
+            builtin_prior_sampler_defaults().color_fix_sigma);
   EXPECT_EQ(remote->sampler_defaults().time_shift, false);
   const std::unique_ptr<VelocityModel> lv = local->velocity_for(view_of(im));
   const std::unique_ptr<VelocityModel> rv = remote->velocity_for(view_of(im));

@@ -68,7 +68,11 @@ std::string bytes_of(const fs::path& p) {
 TEST(DisplacementLoop, FullRefineKeepsTheInputsUvChartsAndTextureSize) {
   const fs::path dir = testing_fixture::fresh_dir("e3d_displacement_loop", "uvs", false);
   const Mesh lq = degraded_spot();
-  const RefineResult r = refine_mesh(lq, small_config(), dir);
+  RefineConfig config = small_config();
+  // Without the built-in colour fix the 6-step views change enough to subdivide (with it they
+  // only move vertices at this size), and the charts must survive subdivision.
+  config.sampler.color_fix_sigma = 0.0;
+  const RefineResult r = refine_mesh(lq, config, dir);
   std::int64_t moved = 0;
   for (const RefineViewRecord& v : r.views) {
     moved += v.vertices_moved;

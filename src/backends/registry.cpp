@@ -57,8 +57,9 @@ SamplerOptions builtin_sampler_defaults() {
   return o;
 }
 
-// σ = 1.5 at latent height 128 (3 px of a 256² view, 6 px at 512²): with it, built-in full on the
-// three bundled assets keeps PSNR within 0.1 dB of the input's (bench/RESULTS.md, "The colour fix").
+// σ = 1.5 at latent height 128 (3 px of a 256² view, 6 px at 512²): with it, built-in full on
+// the three bundled assets keeps PSNR within 0.1 dB of the input's (bench/RESULTS.md, "The
+// colour fix").
 SamplerOptions builtin_prior_sampler_defaults() {
   SamplerOptions o = builtin_sampler_defaults();
   o.color_fix_sigma = 1.5;

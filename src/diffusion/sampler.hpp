@@ -120,9 +120,9 @@ struct SampleResult {
 [[nodiscard]] int swap_until_for_share(int steps, double strength, double share = 0.8);
 
 // Runs the sampler. Throws InputError on bad options (steps < 1, strength outside (0, 1],
-// filter σ ≤ 0, colour-fix σ < 0, filter_reference_height < 1) or inputs (image not H×W×3 or not a multiple of the
-// codec factor, mask/reference/depth of another size); BackendError when the model returns a
-// latent of the wrong shape; whatever the codec or model throw.
+// filter σ ≤ 0, colour-fix σ < 0, filter_reference_height < 1) or inputs (image not H×W×3 or
+// not a multiple of the codec factor, mask/reference/depth of another size); BackendError when
+// the model returns a latent of the wrong shape; whatever the codec or model throw.
 [[nodiscard]] SampleResult sample(const LatentCodec& codec, const VelocityModel& model,
                                   const SamplerInput& input, const SamplerOptions& options = {},
                                   const StepCallback& on_step = {});

@@ -136,6 +136,30 @@ inline void expect_same_corners(const Mesh& a, const std::vector<std::size_t>& o
 }
 
 // Builds glTF files by hand: JSON with nlohmann, one binary buffer.
+// A GLB of `json` (its buffers as given) and the BIN chunk `bin`: the 12-byte header, then the
+// JSON chunk padded with spaces and the BIN chunk padded with zeros to 4 bytes (glTF 2.0, "GLB
+// File Format Specification").
+inline std::vector<std::uint8_t> glb_bytes(const nlohmann::json& json,
+                                           std::vector<std::uint8_t> bin) {
+  std::string text = json.dump();
+  while (text.size() % 4 != 0) text += ' ';
+  while (bin.size() % 4 != 0) bin.push_back(0);
+  std::vector<std::uint8_t> out = {'g', 'l', 'T', 'F'};
+  out.reserve(12 + 8 + text.size() + 8 + bin.size());
+  auto put32 = [&](std::uint32_t v) {
+    for (int k = 0; k < 4; ++k) out.push_back(static_cast<std::uint8_t>(v >> (8 * k)));
+  };
+  put32(2);
+  put32(static_cast<std::uint32_t>(12 + 8 + text.size() + 8 + bin.size()));
+  put32(static_cast<std::uint32_t>(text.size()));
+  put32(0x4E4F534A);
+  out.insert(out.end(), text.begin(), text.end());
+  put32(static_cast<std::uint32_t>(bin.size()));
+  put32(0x004E4942);
+  out.insert(out.end(), bin.begin(), bin.end());
+  return out;
+}
+
 class GltfFile {
  public:
   GltfFile() { json["asset"] = {{"version", "2.0"}}; }
@@ -177,22 +201,7 @@ class GltfFile {
     nlohmann::json j = json;
     while (bin.size() % 4 != 0) bin.push_back(0);
     j["buffers"] = nlohmann::json::array({{{"byteLength", bin.size()}}});
-    std::string text = j.dump();
-    while (text.size() % 4 != 0) text += ' ';
-    std::vector<std::uint8_t> out;
-    auto put32 = [&](std::uint32_t v) {
-      for (int k = 0; k < 4; ++k) out.push_back(static_cast<std::uint8_t>(v >> (8 * k)));
-    };
-    out.insert(out.end(), {'g', 'l', 'T', 'F'});
-    put32(2);
-    put32(static_cast<std::uint32_t>(12 + 8 + text.size() + 8 + bin.size()));
-    put32(static_cast<std::uint32_t>(text.size()));
-    put32(0x4E4F534A);
-    out.insert(out.end(), text.begin(), text.end());
-    put32(static_cast<std::uint32_t>(bin.size()));
-    put32(0x004E4942);
-    out.insert(out.end(), bin.begin(), bin.end());
-    write_bytes(path, out);
+    write_bytes(path, glb_bytes(j, bin));
     return path;
   }
 

@@ -90,27 +90,6 @@ std::vector<std::uint8_t> jpeg_header_only(std::uint16_t w, std::uint16_t h) {
           0xD9};
 }
 
-// A GLB of `json` (buffers as given) and the BIN chunk `bin`.
-std::vector<std::uint8_t> glb_bytes(const nlohmann::json& json, std::vector<std::uint8_t> bin) {
-  std::string text = json.dump();
-  while (text.size() % 4 != 0) text += ' ';
-  while (bin.size() % 4 != 0) bin.push_back(0);
-  std::vector<std::uint8_t> out;
-  auto put32 = [&](std::uint32_t v) {
-    for (int k = 0; k < 4; ++k) out.push_back(static_cast<std::uint8_t>(v >> (8 * k)));
-  };
-  out.insert(out.end(), {'g', 'l', 'T', 'F'});
-  put32(2);
-  put32(static_cast<std::uint32_t>(12 + 8 + text.size() + 8 + bin.size()));
-  put32(static_cast<std::uint32_t>(text.size()));
-  put32(0x4E4F534A);
-  out.insert(out.end(), text.begin(), text.end());
-  put32(static_cast<std::uint32_t>(bin.size()));
-  put32(0x004E4942);
-  out.insert(out.end(), bin.begin(), bin.end());
-  return out;
-}
-
 // One triangle whose material's base-colour texture is `image`, embedded in a GLB bufferView.
 fs::path glb_with_texture(const fs::path& path, const std::vector<std::uint8_t>& image) {
   GltfFile g;

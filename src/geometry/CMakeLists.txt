@@ -35,6 +35,7 @@ target_link_libraries(elevate3d_geometry PRIVATE elevate3d_render)
 # transforms of the change region, OpenMP for the multigrid-preconditioned CG.
 target_sources(elevate3d_geometry PRIVATE
   change_region.cpp
+  grid_multigrid.cpp
   residual_integration.cpp
   mesh_topology.cpp
   welded_normals.cpp

@@ -7,16 +7,15 @@
 #include <vector>
 
 #include "geometry/bini_system.hpp"
+#include "geometry/grid_multigrid.hpp"
 
 namespace e3d::bini_detail {
 
-// Unsmoothed-aggregation multigrid on the pixel grid, as a CG preconditioner: level l + 1
-// aggregates 2×2 cells of level l (piecewise-constant prolongation P), and its operator is the
-// Galerkin P^T A P, which is again a weighted 4-neighbour graph Laplacian plus a diagonal: the
-// edge weights crossing between two aggregates add up, those inside one cancel, λ adds up.
-// Level 0 is the compact foreground system; coarser levels are dense grids (empty cells have
-// diagonal 0 and stay 0). V-cycle: 1 damped-Jacobi sweep (ω = 0.8) before and after, 40 on the
-// coarsest level; symmetric, so CG can use it.
+// Unsmoothed-aggregation multigrid on the pixel grid, as a CG preconditioner. Level 0 is the
+// compact foreground system; level 1 aggregates its 2×2 pixels, and from there on the coarse
+// levels are geometry/grid_multigrid.hpp's (dense grids; empty cells have diagonal 0 and stay 0).
+// V-cycle: 1 damped-Jacobi sweep (ω = 0.8) before and after, 40 on the coarsest level;
+// symmetric, so CG can use it.
 // The vectors of solve_cg_mg, allocated once per integration rather than once per outer
 // iteration (their page faults and zero fills were ~5% of a 512² solve).
 struct CgWork {
@@ -34,7 +33,7 @@ class MgSolver {
   // Builds the coarse operators from the fine system (call after the weights change).
   void setup(const System& s);
   // Damping of the Jacobi smoother.
-  static constexpr double kOmega = 0.8;
+  static constexpr double kOmega = grid_multigrid::kOmega;
   // z = M⁻¹ r (one V-cycle from zero); returns r · z. With `presmoothed`, work already holds the
   // first smoothing step, work[i] = kOmega · inv_diag[i] · r[i] (solve_cg_mg fuses it into its
   // update of r).

@@ -1,7 +1,6 @@
 #include "geometry/residual_integration.hpp"
 
 #include <omp.h>
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -10,6 +9,7 @@
 #include <vector>
 
 #include "core/error.hpp"
+#include "geometry/grid_multigrid.hpp"
 
 namespace e3d {
 namespace {
@@ -19,14 +19,13 @@ constexpr std::ptrdiff_t kParallelMin = 32768;
 // Reductions sum fixed blocks of this many elements, then the block sums in order, so that the
 // result is the same for any thread count.
 constexpr std::ptrdiff_t kBlock = 4096;
-constexpr double kOmega = 0.8;  // damped Jacobi
+constexpr double kOmega = grid_multigrid::kOmega;  // damped Jacobi
 // Coarse corrections are scaled by this factor: piecewise-constant prolongation (unsmoothed
 // aggregation) underestimates smooth errors, and over-correcting is the known remedy. 1.5 halved
 // the CG iterations (34 → 18) on a 500k-pixel disc with a smooth right-hand side, 1.3–1.7 alike;
 // symmetric at every level, so the V-cycle stays a valid CG preconditioner. (integrate_bini keeps
 // 1.0: there the factor made its outer reweighting oscillate; this solve has no outer loop.)
 constexpr double kCoarseScale = 1.5;
-constexpr std::size_t kCoarsest = 64;  // the coarsest level is solved exactly (dense Cholesky)
 
 bool single_channel_of(const Image& im, int h, int w) {
   return im.height() == h && im.width() == w && im.channels() == 1;
@@ -59,25 +58,9 @@ Eigen::Vector2d slope_at(const float* n, double min_z, int x, int y, const char*
   return *s;
 }
 
-// ---- Multigrid on the region's bounding box.
-
-// A coarse level: a dense h×w grid holding a weighted 4-neighbour graph Laplacian plus a
-// "ground" diagonal (the Dirichlet edges and λ of the fine cells it aggregates). Arrays hold
-// pad = w + 1 zeros before and after the cells, so the 5-point stencil needs no bounds test (the
-// right weight of the last column and the down weight of the last row are 0).
-struct Level {
-  int h = 0;
-  int w = 0;
-  std::ptrdiff_t n = 0;
-  std::ptrdiff_t pad = 0;
-  std::vector<double> wr, wd, ground, diag, inv, x, b, r;
-  Level(int height, int width)
-      : h(height), w(width), n(static_cast<std::ptrdiff_t>(height) * width), pad(width + 1) {
-    const auto size = static_cast<std::size_t>(n + 2 * pad);
-    for (auto* v : {&wr, &wd, &ground, &diag, &inv, &x, &b, &r}) v->assign(size, 0.0);
-  }
-  static double* at(std::vector<double>& v, std::ptrdiff_t pad) { return v.data() + pad; }
-};
+// ---- Multigrid on the region's bounding box: the fine level here, level 1 and coarser in
+// geometry/grid_multigrid.hpp (with the coarse corrections scaled by kCoarseScale, and the
+// coarsest level, grounded by the Dirichlet cells or λ, solved exactly).
 
 class Multigrid {
  public:
@@ -86,19 +69,15 @@ class Multigrid {
   // `active` points at cell 0 of h0·w0 cells with w0 + 1 readable cells before and after.
   Multigrid(const std::uint8_t* active, const double* diag, const double* ground, int h0, int w0,
             int nt)
-      : active_(active), diag_(diag), h0_(h0), w0_(w0), nt_(nt) {
-    int h = (h0 + 1) / 2;
-    int w = (w0 + 1) / 2;
-    while (true) {
-      levels_.emplace_back(h, w);
-      if (static_cast<std::size_t>(h) * static_cast<std::size_t>(w) <= kCoarsest) break;
-      h = (h + 1) / 2;
-      w = (w + 1) / 2;
-    }
+      : active_(active),
+        diag_(diag),
+        h0_(h0),
+        w0_(w0),
+        nt_(nt),
+        grids_((h0 + 1) / 2, (w0 + 1) / 2,
+               grid_multigrid::CoarseOptions{kCoarseScale, grid_multigrid::Coarsest::kCholesky}) {
     build_level1(ground);
-    for (std::size_t k = 1; k < levels_.size(); ++k) build_coarse(levels_[k - 1], levels_[k]);
-    for (Level& l : levels_) finish(l);
-    factor_coarsest();
+    grids_.build();
   }
 
   // z = M⁻¹ r for the fine grid (padded vectors of h0·w0 cells, zero on inactive cells); returns
@@ -110,8 +89,8 @@ class Multigrid {
     double* x = work;
 #pragma omp parallel for schedule(static) num_threads(nt_) if (n >= kParallelMin)
     for (std::ptrdiff_t i = 0; i < n; ++i) x[i] = m[i] ? kOmega / d[i] * r[i] : 0.0;
-    Level& l1 = levels_[0];
-    double* b1 = Level::at(l1.b, l1.pad);
+    grid_multigrid::Level& l1 = grids_.first();
+    double* b1 = l1.at(l1.b);
     const int w1 = l1.w;
 #pragma omp parallel for schedule(static) num_threads(nt_) if (n >= kParallelMin)
     for (int cy = 0; cy < l1.h; ++cy) {
@@ -130,8 +109,8 @@ class Multigrid {
         b1[static_cast<std::ptrdiff_t>(cy) * w1 + cx] = v;
       }
     }
-    cycle(0);
-    const double* e1 = Level::at(l1.x, l1.pad);
+    grids_.cycle();
+    const double* e1 = l1.at(l1.x);
 #pragma omp parallel for schedule(static) num_threads(nt_) if (n >= kParallelMin)
     for (int y = 0; y < h0_; ++y) {
       const double* crow = e1 + static_cast<std::ptrdiff_t>(y / 2) * w1;
@@ -161,16 +140,17 @@ class Multigrid {
   // the 2×2 aggregate to the right (down); ground sums the fine cells' ground (their prior weight,
   // plus their Dirichlet edges with the fixed boundary).
   void build_level1(const double* fine_ground) {
-    Level& l = levels_[0];
+    grid_multigrid::Level& l = grids_.first();
     const std::uint8_t* m = active_;
-    double* wr = Level::at(l.wr, l.pad);
-    double* wd = Level::at(l.wd, l.pad);
-    double* g = Level::at(l.ground, l.pad);
+    double* wr = l.at(l.wr);
+    double* wd = l.at(l.wd);
+    double* g = l.at(l.ground);
     for (int y = 0; y < h0_; ++y) {
       for (int x = 0; x < w0_; ++x) {
         const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(y) * w0_ + x;
         if (!m[i]) continue;
         const std::ptrdiff_t c = static_cast<std::ptrdiff_t>(y / 2) * l.w + x / 2;
+        l.cover(y / 2, x / 2, x / 2 + 1);
         g[c] += fine_ground[i];
         if (x % 2 == 1 && m[i + 1]) wr[c] += 1.0;
         if (y % 2 == 1 && m[i + w0_]) wd[c] += 1.0;
@@ -178,173 +158,12 @@ class Multigrid {
     }
   }
 
-  static void build_coarse(const Level& f, Level& c) {
-    const double* fwr = f.wr.data() + f.pad;
-    const double* fwd = f.wd.data() + f.pad;
-    const double* fg = f.ground.data() + f.pad;
-    double* cwr = Level::at(c.wr, c.pad);
-    double* cwd = Level::at(c.wd, c.pad);
-    double* cg = Level::at(c.ground, c.pad);
-    for (int cy = 0; cy < c.h; ++cy) {
-      for (int cx = 0; cx < c.w; ++cx) {
-        const int x0 = 2 * cx;
-        const int y0 = 2 * cy;
-        const bool has_x1 = x0 + 1 < f.w;
-        const bool has_y1 = y0 + 1 < f.h;
-        const std::ptrdiff_t f0 = static_cast<std::ptrdiff_t>(y0) * f.w + x0;
-        const std::ptrdiff_t f1 = f0 + f.w;
-        // Edges inside the aggregate cancel in PᵀAP; those leaving it add up.
-        double g = fg[f0];
-        double wr = has_x1 ? fwr[f0 + 1] : fwr[f0];
-        double wd = has_y1 ? 0.0 : fwd[f0];
-        if (has_x1) {
-          g += fg[f0 + 1];
-          if (!has_y1) wd += fwd[f0 + 1];
-        }
-        if (has_y1) {
-          g += fg[f1];
-          wd += fwd[f1];
-          if (has_x1) {
-            g += fg[f1 + 1];
-            wr += fwr[f1 + 1];
-            wd += fwd[f1 + 1];
-          } else {
-            wr += fwr[f1];
-          }
-        }
-        const std::ptrdiff_t ci = static_cast<std::ptrdiff_t>(cy) * c.w + cx;
-        cg[ci] = g;
-        cwr[ci] = wr;
-        cwd[ci] = wd;
-      }
-    }
-  }
-
-  static void finish(Level& l) {
-    const double* wr = l.wr.data() + l.pad;
-    const double* wd = l.wd.data() + l.pad;
-    const double* g = l.ground.data() + l.pad;
-    double* d = Level::at(l.diag, l.pad);
-    double* inv = Level::at(l.inv, l.pad);
-    for (std::ptrdiff_t i = 0; i < l.n; ++i) {
-      const double v = wr[i] + wd[i] + g[i] + wr[i - 1] + wd[i - l.w];
-      d[i] = v;
-      inv[i] = v > 0.0 ? 1.0 / v : 0.0;
-    }
-  }
-
-  // The coarsest level's matrix on its non-empty cells, factored once.
-  void factor_coarsest() {
-    Level& l = levels_.back();
-    const double* d = l.diag.data() + l.pad;
-    for (std::ptrdiff_t i = 0; i < l.n; ++i) {
-      if (d[i] > 0.0) coarse_cells_.push_back(i);
-    }
-    const auto k = static_cast<Eigen::Index>(coarse_cells_.size());
-    if (k == 0) return;
-    std::vector<Eigen::Index> slot(static_cast<std::size_t>(l.n), -1);
-    for (Eigen::Index j = 0; j < k; ++j) slot[static_cast<std::size_t>(coarse_cells_[j])] = j;
-    Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
-    const double* wr = l.wr.data() + l.pad;
-    const double* wd = l.wd.data() + l.pad;
-    for (Eigen::Index j = 0; j < k; ++j) {
-      const std::ptrdiff_t i = coarse_cells_[static_cast<std::size_t>(j)];
-      a(j, j) = d[i];
-      const auto link = [&](std::ptrdiff_t other, double weight) {
-        if (weight == 0.0 || other >= l.n) return;
-        const Eigen::Index o = slot[static_cast<std::size_t>(other)];
-        a(j, o) -= weight;
-        a(o, j) -= weight;
-      };
-      link(i + 1, wr[i]);
-      link(i + l.w, wd[i]);
-    }
-    coarse_llt_.compute(a);
-    if (coarse_llt_.info() != Eigen::Success) {
-      throw SolverError(
-          "integrate_residual: the coarsest multigrid level is not positive definite");
-    }
-  }
-
-  static void residual(Level& l) {
-    const double* wr = l.wr.data() + l.pad;
-    const double* wd = l.wd.data() + l.pad;
-    const double* d = l.diag.data() + l.pad;
-    const double* x = l.x.data() + l.pad;
-    const double* b = l.b.data() + l.pad;
-    double* r = Level::at(l.r, l.pad);
-    const std::ptrdiff_t w = l.w;
-    for (std::ptrdiff_t i = 0; i < l.n; ++i) {
-      r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
-                     wd[i - w] * x[i - w]);
-    }
-  }
-
-  static void smooth(Level& l) {
-    residual(l);
-    const double* inv = l.inv.data() + l.pad;
-    const double* r = l.r.data() + l.pad;
-    double* x = Level::at(l.x, l.pad);
-    for (std::ptrdiff_t i = 0; i < l.n; ++i) x[i] += kOmega * inv[i] * r[i];
-  }
-
-  // One V-cycle on level k from x = 0 with right-hand side l.b. Coarse levels are a quarter of the
-  // fine grid and smaller, so they run on one thread.
-  void cycle(std::size_t k) {
-    Level& l = levels_[k];
-    std::fill(l.x.begin(), l.x.end(), 0.0);
-    if (k + 1 == levels_.size()) {
-      if (coarse_cells_.empty()) return;
-      Eigen::VectorXd rhs(static_cast<Eigen::Index>(coarse_cells_.size()));
-      const double* b = l.b.data() + l.pad;
-      for (std::size_t j = 0; j < coarse_cells_.size(); ++j) {
-        rhs[static_cast<Eigen::Index>(j)] = b[coarse_cells_[j]];
-      }
-      const Eigen::VectorXd sol = coarse_llt_.solve(rhs);
-      double* x = Level::at(l.x, l.pad);
-      for (std::size_t j = 0; j < coarse_cells_.size(); ++j) {
-        x[coarse_cells_[j]] = sol[static_cast<Eigen::Index>(j)];
-      }
-      return;
-    }
-    smooth(l);
-    residual(l);
-    Level& c = levels_[k + 1];
-    const double* r = l.r.data() + l.pad;
-    double* cb = Level::at(c.b, c.pad);
-    for (int cy = 0; cy < c.h; ++cy) {
-      for (int cx = 0; cx < c.w; ++cx) {
-        double v = 0.0;
-        for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
-          for (int dx = 0; dx < 2 && 2 * cx + dx < l.w; ++dx) {
-            v += r[static_cast<std::ptrdiff_t>(2 * cy + dy) * l.w + 2 * cx + dx];
-          }
-        }
-        cb[static_cast<std::ptrdiff_t>(cy) * c.w + cx] = v;
-      }
-    }
-    cycle(k + 1);
-    const double* cx_ = c.x.data() + c.pad;
-    const double* inv = l.inv.data() + l.pad;
-    double* x = Level::at(l.x, l.pad);
-    for (int y = 0; y < l.h; ++y) {
-      for (int xx = 0; xx < l.w; ++xx) {
-        const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(y) * l.w + xx;
-        if (inv[i] > 0.0)
-          x[i] += kCoarseScale * cx_[static_cast<std::ptrdiff_t>(y / 2) * c.w + xx / 2];
-      }
-    }
-    smooth(l);
-  }
-
   const std::uint8_t* active_;
   const double* diag_;
   int h0_;
   int w0_;
   int nt_;
-  std::vector<Level> levels_;
-  std::vector<std::ptrdiff_t> coarse_cells_;
-  Eigen::LLT<Eigen::MatrixXd> coarse_llt_;
+  grid_multigrid::CoarseGrids grids_;
 };
 
 // Padded vector: data()[-pad .. n + pad) exists and the padding stays 0.

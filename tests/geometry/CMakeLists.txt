@@ -1,5 +1,5 @@
 e3d_add_test(test_geometry
-  SOURCES simplify_test.cpp uv_refit_test.cpp
+  SOURCES grid_multigrid_test.cpp simplify_test.cpp uv_refit_test.cpp
   LIBS elevate3d_geometry)
 e3d_add_test(test_geometry_normals
   SOURCES l0_smoothing_test.cpp normal_blend_test.cpp reliability_filter_test.cpp

@@ -1,0 +1,256 @@
+#include "geometry/grid_multigrid.hpp"
+
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+#include "core/error.hpp"
+
+namespace e3d::grid_multigrid {
+namespace {
+
+constexpr std::size_t kCoarsestCells = 64;
+
+// r = b − A x on the level's spans.
+void residual(Level& l) {
+  const double* wr = l.at(l.wr);
+  const double* wd = l.at(l.wd);
+  const double* d = l.at(l.diag);
+  const double* x = l.at(l.x);
+  const double* b = l.at(l.b);
+  double* r = l.at(l.r);
+  const std::ptrdiff_t w = l.w;
+  for (int y = 0; y < l.h; ++y) {
+    const auto uy = static_cast<std::size_t>(y);
+    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
+    for (std::ptrdiff_t i = row + l.lo[uy]; i < row + l.hi[uy]; ++i) {
+      r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
+                     wd[i - w] * x[i - w]);
+    }
+  }
+}
+
+// The first damped-Jacobi sweep from x = 0 (x = ω D⁻¹ b): no zero fill, no residual pass. The
+// cells outside the spans are never written, so they stay 0.
+void smooth_from_zero(Level& l) {
+  const double* inv = l.at(l.inv);
+  const double* b = l.at(l.b);
+  double* x = l.at(l.x);
+  for (int y = 0; y < l.h; ++y) {
+    const auto uy = static_cast<std::size_t>(y);
+    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
+    for (std::ptrdiff_t i = row + l.lo[uy]; i < row + l.hi[uy]; ++i) x[i] = kOmega * inv[i] * b[i];
+  }
+}
+
+// Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
+void smooth(Level& l, int sweeps) {
+  const double* inv = l.at(l.inv);
+  const double* r = l.at(l.r);
+  double* x = l.at(l.x);
+  for (int k = 0; k < sweeps; ++k) {
+    residual(l);
+    for (int y = 0; y < l.h; ++y) {
+      const auto uy = static_cast<std::size_t>(y);
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
+      for (std::ptrdiff_t i = row + l.lo[uy]; i < row + l.hi[uy]; ++i)
+        x[i] += kOmega * inv[i] * r[i];
+    }
+  }
+}
+
+// The Galerkin operator of c from f: per coarse cell the ground of its (up to) 4 fine cells, the
+// right edges of its right column and the down edges of its bottom row (the edges that leave the
+// aggregate; those inside it cancel).
+void build_coarse(const Level& f, Level& c) {
+  const double* fg = f.at(f.ground);
+  const double* fwr = f.at(f.wr);
+  const double* fwd = f.at(f.wd);
+  double* cg = c.at(c.ground);
+  double* cwr = c.at(c.wr);
+  double* cwd = c.at(c.wd);
+  for (int cy = 0; cy < c.h; ++cy) {
+    for (int cx = 0; cx < c.w; ++cx) {
+      const int y0 = 2 * cy;
+      const int x0 = 2 * cx;
+      const bool has_x1 = x0 + 1 < f.w;
+      const bool has_y1 = y0 + 1 < f.h;
+      const std::ptrdiff_t f0 = static_cast<std::ptrdiff_t>(y0) * f.w + x0;
+      const std::ptrdiff_t f1 = f0 + f.w;
+      double g = fg[f0];
+      double wr = 0.0;
+      double wd = 0.0;
+      if (has_x1) {
+        g += fg[f0 + 1];
+        wr += fwr[f0 + 1];
+      }
+      if (has_y1) {
+        g += fg[f1];
+        wd += fwd[f1];
+        if (has_x1) {
+          g += fg[f1 + 1];
+          wr += fwr[f1 + 1];
+          wd += fwd[f1 + 1];
+        }
+      }
+      const std::ptrdiff_t ci = static_cast<std::ptrdiff_t>(cy) * c.w + cx;
+      cg[ci] = g;
+      cwr[ci] = wr;
+      cwd[ci] = wd;
+    }
+  }
+  std::fill(c.lo.begin(), c.lo.end(), c.w);
+  std::fill(c.hi.begin(), c.hi.end(), 0);
+  for (int y = 0; y < f.h; ++y) {
+    const auto uy = static_cast<std::size_t>(y);
+    if (f.lo[uy] < f.hi[uy]) c.cover(y / 2, f.lo[uy] / 2, (f.hi[uy] - 1) / 2 + 1);
+  }
+}
+
+// Diagonal (Σ edge weights + ground) and its inverse (0 on empty cells).
+void finish(Level& l) {
+  const double* wr = l.at(l.wr);
+  const double* wd = l.at(l.wd);
+  const double* g = l.at(l.ground);
+  double* d = l.at(l.diag);
+  double* inv = l.at(l.inv);
+  const auto cells = static_cast<std::ptrdiff_t>(l.n);
+  for (std::ptrdiff_t i = 0; i < cells; ++i) {
+    const double v = wr[i] + wd[i] + g[i] + wr[i - 1] + wd[i - l.w];
+    d[i] = v;
+    inv[i] = v > 0.0 ? 1.0 / v : 0.0;
+  }
+}
+
+}  // namespace
+
+Level::Level(int height, int width)
+    : h(height),
+      w(width),
+      n(static_cast<std::size_t>(height) * static_cast<std::size_t>(width)),
+      pad(width + 1),
+      lo(static_cast<std::size_t>(height), width),
+      hi(static_cast<std::size_t>(height), 0) {
+  const std::size_t size = n + 2 * static_cast<std::size_t>(pad);
+  for (auto* v : {&wr, &wd, &ground, &diag, &inv, &x, &b, &r}) v->assign(size, 0.0);
+}
+
+void Level::cover(int y, int x0, int x1) {
+  const auto uy = static_cast<std::size_t>(y);
+  lo[uy] = std::min(lo[uy], x0);
+  hi[uy] = std::max(hi[uy], x1);
+}
+
+void Level::clear_operator() {
+  std::fill(wr.begin(), wr.end(), 0.0);
+  std::fill(wd.begin(), wd.end(), 0.0);
+  std::fill(ground.begin(), ground.end(), 0.0);
+}
+
+CoarseGrids::CoarseGrids(int h1, int w1, const CoarseOptions& options) : options_(options) {
+  int h = h1;
+  int w = w1;
+  while (true) {
+    levels_.emplace_back(h, w);
+    if (static_cast<std::size_t>(h) * static_cast<std::size_t>(w) <= kCoarsestCells) break;
+    h = (h + 1) / 2;
+    w = (w + 1) / 2;
+  }
+}
+
+void CoarseGrids::build() {
+  for (std::size_t k = 1; k < levels_.size(); ++k) build_coarse(levels_[k - 1], levels_[k]);
+  for (Level& l : levels_) finish(l);
+  if (options_.coarsest == Coarsest::kCholesky) factor_coarsest();
+}
+
+void CoarseGrids::factor_coarsest() {
+  Level& l = levels_.back();
+  const double* d = l.at(l.diag);
+  coarse_cells_.clear();
+  const auto cells = static_cast<std::ptrdiff_t>(l.n);
+  for (std::ptrdiff_t i = 0; i < cells; ++i) {
+    if (d[i] > 0.0) coarse_cells_.push_back(i);
+  }
+  const auto k = static_cast<Eigen::Index>(coarse_cells_.size());
+  if (k == 0) return;
+  std::vector<Eigen::Index> slot(l.n, -1);
+  for (Eigen::Index j = 0; j < k; ++j) slot[static_cast<std::size_t>(coarse_cells_[j])] = j;
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
+  const double* wr = l.at(l.wr);
+  const double* wd = l.at(l.wd);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    const std::ptrdiff_t i = coarse_cells_[static_cast<std::size_t>(j)];
+    a(j, j) = d[i];
+    const auto link = [&](std::ptrdiff_t other, double weight) {
+      if (weight == 0.0 || other >= cells) return;
+      const Eigen::Index o = slot[static_cast<std::size_t>(other)];
+      a(j, o) -= weight;
+      a(o, j) -= weight;
+    };
+    link(i + 1, wr[i]);
+    link(i + l.w, wd[i]);
+  }
+  coarse_llt_.compute(a);
+  if (coarse_llt_.info() != Eigen::Success) {
+    throw SolverError("multigrid: the coarsest level's matrix is not positive definite");
+  }
+}
+
+void CoarseGrids::cycle(std::size_t k) {
+  Level& l = levels_[k];
+  if (k + 1 == levels_.size()) {
+    if (options_.coarsest == Coarsest::kJacobiSweeps) {
+      smooth_from_zero(l);
+      smooth(l, options_.coarsest_sweeps - 1);
+      return;
+    }
+    const double* b = l.at(l.b);
+    double* x = l.at(l.x);
+    if (coarse_cells_.empty()) return;
+    Eigen::VectorXd rhs(static_cast<Eigen::Index>(coarse_cells_.size()));
+    for (std::size_t j = 0; j < coarse_cells_.size(); ++j) {
+      rhs[static_cast<Eigen::Index>(j)] = b[coarse_cells_[j]];
+    }
+    const Eigen::VectorXd sol = coarse_llt_.solve(rhs);
+    for (std::size_t j = 0; j < coarse_cells_.size(); ++j) {
+      x[coarse_cells_[j]] = sol[static_cast<Eigen::Index>(j)];
+    }
+    return;
+  }
+  smooth_from_zero(l);
+  residual(l);
+  Level& c = levels_[k + 1];
+  // Restriction (Pᵀ): each coarse cell sums the residuals of its 2×2 fine cells.
+  const double* r = l.at(l.r);
+  double* cb = c.at(c.b);
+  for (int cy = 0; cy < c.h; ++cy) {
+    const auto ucy = static_cast<std::size_t>(cy);
+    for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
+      double v = 0.0;
+      for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
+        for (int dx = 0; dx < 2 && 2 * cx + dx < l.w; ++dx) {
+          v += r[static_cast<std::ptrdiff_t>(2 * cy + dy) * l.w + 2 * cx + dx];
+        }
+      }
+      cb[static_cast<std::ptrdiff_t>(cy) * c.w + cx] = v;
+    }
+  }
+  cycle(k + 1);
+  // Prolongation (P): piecewise constant, scaled, onto the non-empty cells.
+  const double* cxv = c.at(c.x);
+  const double* inv = l.at(l.inv);
+  double* x = l.at(l.x);
+  const double scale = options_.coarse_scale;
+  for (int y = 0; y < l.h; ++y) {
+    const auto uy = static_cast<std::size_t>(y);
+    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
+    const double* crow = cxv + static_cast<std::ptrdiff_t>(y / 2) * c.w;
+    for (int xx = l.lo[uy]; xx < l.hi[uy]; ++xx) {
+      if (inv[row + xx] > 0.0) x[row + xx] += scale * crow[xx / 2];
+    }
+  }
+  smooth(l, 1);
+}
+
+}  // namespace e3d::grid_multigrid

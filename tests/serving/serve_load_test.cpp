@@ -100,6 +100,19 @@ class ServeLoad : public ::testing::Test {
     return r;
   }
 
+  // Makes `request` to the normals model and expects the call to fail with HTTP `status` and a
+  // message that contains `text`.
+  static void expect_refused(const OipClient& client, const oip::InferRequest& request, int status,
+                             const std::string& text) {
+    try {
+      (void)client.infer("normals", request);
+      ADD_FAILURE() << "the call succeeded; expected HTTP " << status << " (" << text << ")";
+    } catch (const RemoteStatusError& e) {
+      EXPECT_EQ(e.status(), status);
+      EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    }
+  }
+
   // A call in a thread of its own, held by the latch once it has its slot.
   void background_call() {
     clients_.emplace_back([this] {
@@ -193,13 +206,7 @@ TEST_F(ServeLoad, TheClientGivesUpAfterItsRetriesWithTheServersMessage) {
   RemoteClientOptions co = client_options(1);
   co.max_retry_wait_s = 0.05;  // the cap applies to Retry-After too
   const OipClient client(co);
-  try {
-    (void)client.infer("normals", normals_request());
-    ADD_FAILURE() << "a call to a full server succeeded";
-  } catch (const RemoteStatusError& e) {
-    EXPECT_EQ(e.status(), 503);
-    EXPECT_NE(std::string(e.what()).find("server busy"), std::string::npos) << e.what();
-  }
+  expect_refused(client, normals_request(), 503, "server busy");
   // One retry was made (the cap's arithmetic is RetryWait's test below: no clock in tests).
   EXPECT_EQ(server_->stats().refused_busy, 2);
 }
@@ -214,13 +221,7 @@ TEST_F(ServeLoad, ACallThatWaitsPastTheRequestTimeoutGivesUpItsPlace) {
   ASSERT_TRUE(latch_.wait_held(1));
   const OipClient client(client_options(0));
   const auto t0 = Clock::now();
-  try {
-    (void)client.infer("normals", normals_request());
-    ADD_FAILURE() << "a call that could not get a slot succeeded";
-  } catch (const RemoteStatusError& e) {
-    EXPECT_EQ(e.status(), 503);
-    EXPECT_NE(std::string(e.what()).find("request timeout of 0.3"), std::string::npos) << e.what();
-  }
+  expect_refused(client, normals_request(), 503, "request timeout of 0.3");
   const double waited = seconds_since(t0);
   EXPECT_GE(waited, 0.29);  // it waited its timeout (no upper bound: no clock limits in tests)
   const ServeStats s = server_->stats();
@@ -247,14 +248,7 @@ TEST_F(ServeLoad, AnOversizedRequestIsAnswered413FromItsHeaders) {
   const std::vector<float> fg(128 * 128, 1.0f);
   big.inputs.push_back(oip::fp32_tensor("image", {1, 3, 128, 128}, image));
   big.inputs.push_back(oip::fp32_tensor("foreground", {1, 1, 128, 128}, fg));
-  try {
-    (void)client.infer("normals", big);
-    ADD_FAILURE() << "an oversized call succeeded";
-  } catch (const RemoteStatusError& e) {
-    EXPECT_EQ(e.status(), 413);
-    EXPECT_NE(std::string(e.what()).find("exceeds the server's limit of 65536"), std::string::npos)
-        << e.what();
-  }
+  expect_refused(client, big, 413, "exceeds the server's limit of 65536");
   EXPECT_EQ(client.infer("normals", normals_request()).outputs.size(), 1u);
   EXPECT_EQ(server_->stats().too_large, 2);
 }

@@ -59,3 +59,9 @@ target_link_libraries(bench_unwrap_meshes PRIVATE elevate3d_options elevate3d_io
 add_executable(bench_serve_load serve_load.cpp)
 target_link_libraries(bench_serve_load PRIVATE
   elevate3d_options elevate3d_serve elevate3d_remote Threads::Threads)
+
+# Eval's Chamfer-L2 of two models against an HQ model, split by direction, material and place
+# (eval/geometry_metrics.hpp): where a refinement's Chamfer change comes from.
+add_executable(bench_chamfer_parts chamfer_parts.cpp)
+target_link_libraries(bench_chamfer_parts PRIVATE
+  elevate3d_options elevate3d_eval elevate3d_io elevate3d_core Open3D::Open3D)

@@ -35,6 +35,7 @@ SurfaceSamples sample_surface(const Mesh& mesh, int count, std::uint64_t seed) {
   SurfaceSamples samples;
   samples.points.reserve(static_cast<std::size_t>(count));
   samples.normals.reserve(static_cast<std::size_t>(count));
+  samples.faces.reserve(static_cast<std::size_t>(count));
   for (int i = 0; i < count; ++i) {
     const double pick = uniform(rng) * total;
     auto it = std::upper_bound(cumulative.begin(), cumulative.end(), pick);
@@ -51,6 +52,7 @@ SurfaceSamples sample_surface(const Mesh& mesh, int count, std::uint64_t seed) {
     const Eigen::Vector3d p = (1.0 - r1) * p0 + r1 * (1.0 - r2) * p1 + r1 * r2 * p2;
     samples.points.push_back(p.cast<float>());
     samples.normals.push_back(face_normal(mesh, f));
+    samples.faces.push_back(static_cast<std::uint32_t>(f));
   }
   return samples;
 }

@@ -13,10 +13,11 @@
 namespace e3d {
 
 // Points drawn uniformly by area on a mesh's surface, with the unit normal of the face each lies
-// on (counter-clockwise winding).
+// on (counter-clockwise winding) and that face's index.
 struct SurfaceSamples {
   std::vector<Eigen::Vector3f> points;
   std::vector<Eigen::Vector3f> normals;
+  std::vector<std::uint32_t> faces;
 };
 
 // `count` samples: a face chosen with probability proportional to its area, then a point uniform

@@ -350,8 +350,8 @@ DisplacementResult displace_view(const Mesh& mesh, const DisplacementView& view,
   ro.discontinuity_pixels = options.discontinuity_pixels;
   ro.min_normal_z = options.min_normal_z;
   const ChangeRegion region = change_region(render, view.refine_mask, ro);
-  const ResidualGradients g =
-      residual_gradients(view.target_normals, view.null_normals, region.mask, options.min_normal_z);
+  const ResidualGradients g = residual_gradients(view.target_normals, view.null_normals,
+                                                 region.mask, options.min_normal_z, view.rule);
   result.region = region.weight;
   result.delta_depth = Image(h, w, 1, 0.0f);
   st.region_pixels = region.pixels;

@@ -59,6 +59,7 @@
 #include "core/camera.hpp"
 #include "core/image.hpp"
 #include "core/mesh.hpp"
+#include "geometry/residual_integration.hpp"
 #include "render/gbuffer.hpp"
 
 namespace e3d {
@@ -119,6 +120,10 @@ struct DisplacementView {
   // for one that predicts detail; pipeline/refine_geometry.cpp). target == null (bitwise) means
   // "no change".
   Image null_normals;
+  // How target and null make the residual (residual_integration.hpp): the difference, or only
+  // the relief the target adds to the null's (the loop's built-in detail normals against those
+  // of the render, fusion.detail_residual "grow").
+  ResidualRule rule = ResidualRule::kDifference;
   // H×W×1 refinement mask of the planner, > 0.5 = refine.
   Image refine_mask;
   // Optional render of the same mesh at opposite_camera(render.camera) for the thickness guard

@@ -184,8 +184,15 @@ std::optional<Eigen::Vector2d> depth_slope(const Eigen::Vector3d& normal, double
   return Eigen::Vector2d((normal.x() / len) / z, -(normal.y() / len) / z);
 }
 
+// One component of the residual under `rule` (residual_integration.hpp).
+double residual_slope(double target, double null, ResidualRule rule) {
+  if (rule == ResidualRule::kDifference) return target - null;
+  const double grown = std::max(0.0, std::abs(target) - std::abs(null));
+  return target < 0.0 ? -grown : grown;
+}
+
 ResidualGradients residual_gradients(const Image& target_normals, const Image& null_normals,
-                                     const Image& region, double min_normal_z) {
+                                     const Image& region, double min_normal_z, ResidualRule rule) {
   const int h = target_normals.height();
   const int w = target_normals.width();
   if (target_normals.empty() || target_normals.channels() != 3 || null_normals.height() != h ||
@@ -204,8 +211,8 @@ ResidualGradients residual_gradients(const Image& target_normals, const Image& n
       if (!(region.at(y, x) > 0.5f)) continue;
       const Eigen::Vector2d t = slope_at(target_normals.pixel(y, x), min_normal_z, x, y, "target");
       const Eigen::Vector2d n = slope_at(null_normals.pixel(y, x), min_normal_z, x, y, "null");
-      g.u.at(y, x) = static_cast<float>(t.x() - n.x());
-      g.v.at(y, x) = static_cast<float>(t.y() - n.y());
+      g.u.at(y, x) = static_cast<float>(residual_slope(t.x(), n.x(), rule));
+      g.v.at(y, x) = static_cast<float>(residual_slope(t.y(), n.y(), rule));
     }
   }
   return g;

@@ -34,6 +34,15 @@ struct ResidualGradients {
   Image v;  // ∂Δz/∂r: vertical, pairs with the neighbour below
 };
 
+// How the two slopes make the residual, per component c ∈ {u, v}:
+//   kDifference  g_c = s_c(target) − s_c(null)
+//   kGrowOnly    g_c = sign(s_c(target)) · max(0, |s_c(target)| − |s_c(null)|)
+// kGrowOnly keeps only relief that the target has beyond the null's: where the target's slope is
+// the null's made steeper it is the difference, where it is the null's made gentler (a refined
+// image that lost part of a painted line) it is 0, instead of the line's relief with the opposite
+// sign. Continuous in both slopes; equal slopes give 0 under both rules.
+enum class ResidualRule { kDifference, kGrowOnly };
+
 // g on the pixels of `region` (H×W×1, > 0.5), 0 elsewhere. Both normal maps are H×W×3 view-space
 // normals (DESIGN.md section 2), normalized here; n_z is clamped below at min_normal_z as in
 // integrate_bini. Where target and null are bitwise equal g is exactly 0 (the same arithmetic on
@@ -42,7 +51,8 @@ struct ResidualGradients {
 // region pixel.
 [[nodiscard]] ResidualGradients residual_gradients(const Image& target_normals,
                                                    const Image& null_normals, const Image& region,
-                                                   double min_normal_z = 0.05);
+                                                   double min_normal_z = 0.05,
+                                                   ResidualRule rule = ResidualRule::kDifference);
 
 struct ResidualSolveOptions {
   // Weight of BiNI's prior term toward the prior 0, λ Σ Δz² (pixel units). 0, the default, leaves

@@ -102,6 +102,11 @@ struct RefineConfig {
     // relief is added). Built-in full at 256 px on spot / fuze / the truck, Chamfer above LQ's:
     // flat +0.3 / +1.2 / +4.9%, render +0.0 / +0.4 / +0.8% (bench/RESULTS.md).
     std::string detail_null = "render";
+    // With detail_null "render", how the two reliefs make the residual: "grow", only the relief
+    // the refined image has beyond the render's (where the refinement smoothed a painted line the
+    // mesh keeps its shape), or "difference", all of the change (a lost line became a groove of
+    // the opposite sign: the truck's painted chassis at 512 px, bench/RESULTS.md).
+    std::string detail_residual = "grow";
     DisplacementOptions displacement;
     FusionOptions poisson;  // the loop sets its seed per view and one thread (refine.cpp)
   } fusion;

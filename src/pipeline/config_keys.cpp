@@ -433,6 +433,11 @@ std::vector<Entry> make_entries() {
       {"render", "flat"},
       "displacement, faces: the built-in relief is measured against the relief of the render "
       "the view was refined from (only what the refinement changed) or against flat (all of it)"));
+  t.push_back(choice_entry(
+      "fusion.detail_residual", [](Config & c) -> auto& { return c.fusion.detail_residual; },
+      {"grow", "difference"},
+      "displacement, render null: only the relief the refinement added beyond the render's "
+      "(grow) or all of its change, lost relief included (difference)"));
   t.push_back(float_entry(
       "fusion.min_cosine", [](Config & c) -> auto& { return c.fusion.displacement.min_cosine; },
       0.0, 1.0, "displacement: a view changes pixels whose camera cosine is at least this (0.35)"));

@@ -144,6 +144,9 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   } else if (loop.backend->normals_kind() == NormalsKind::kDetail) {
     dv.null_normals =
         w.pred_null.empty() ? flat_normals(w.pred.height(), w.pred.width()) : w.pred_null;
+    if (!w.pred_null.empty() && loop.config.fusion.detail_residual == "grow") {
+      dv.rule = ResidualRule::kGrowOnly;
+    }
   } else {
     dv.null_normals = w.geometric_n;
   }

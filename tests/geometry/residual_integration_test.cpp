@@ -168,6 +168,48 @@ TEST(ResidualIntegration, GradientsAreExactlyZeroForEqualNormals) {
   EXPECT_THROW((void)residual_gradients(target, Image(48, 48, 3, 0.0f), gb.foreground), InputError);
 }
 
+// The grow-only rule against the difference, on a bump of amplitude a in the null and k·a in the
+// target (same shape): grown (k = 2) it is the difference, a·∇bump; smoothed (k = ½, the refined
+// image lost half of a painted line) and flipped at equal size (k = −1) it is 0 where the
+// difference asks for −½ and −2 times the bump.
+TEST(ResidualIntegration, GrowOnlyKeepsAddedReliefAndDropsLostRelief) {
+  const Camera cam = make_camera(0, 0, 48, 0.5);
+  Mesh plane = test::view_grid(cam, 0.4, 4, 1.5);
+  const GBuffer gb = render_gbuffer(plane, cam);
+  const auto scaled = [](double k) {
+    const auto bump = test::gaussian(20, 20, 3, 5);
+    return [bump, k](double x, double y) { return k * bump(x, y); };
+  };
+  const Image null = test::normals_with_depth_change(gb, gb.normal, scaled(1.0));
+  const auto at = [](const ResidualGradients& g) { return g.u.at(20, 26); };
+  const double slope = at(residual_gradients(null, gb.normal, gb.foreground));
+  ASSERT_LT(slope, -0.1);
+  for (const double k : {2.0, 0.5, -1.0}) {
+    SCOPED_TRACE(k);
+    const Image target = test::normals_with_depth_change(gb, gb.normal, scaled(k));
+    const ResidualGradients diff = residual_gradients(target, null, gb.foreground, 0.05);
+    const ResidualGradients grow =
+        residual_gradients(target, null, gb.foreground, 0.05, ResidualRule::kGrowOnly);
+    EXPECT_NEAR(at(diff), (k - 1.0) * slope, 2e-3 * std::abs(slope) + 1e-4);
+    if (k > 1.0) {
+      for (std::size_t i = 0; i < grow.u.data().size(); ++i) {
+        ASSERT_EQ(grow.u.data()[i], diff.u.data()[i]);
+        ASSERT_EQ(grow.v.data()[i], diff.v.data()[i]);
+      }
+    } else {
+      double largest = 0.0;
+      for (const float v : grow.u.data()) largest = std::max(largest, std::abs(double{v}));
+      for (const float v : grow.v.data()) largest = std::max(largest, std::abs(double{v}));
+      EXPECT_LT(largest, 1e-6);
+    }
+  }
+  // Equal normals: exactly 0 under both rules.
+  const ResidualGradients same =
+      residual_gradients(null, null, gb.foreground, 0.05, ResidualRule::kGrowOnly);
+  for (const float v : same.u.data()) ASSERT_EQ(v, 0.0f);
+  for (const float v : same.v.data()) ASSERT_EQ(v, 0.0f);
+}
+
 // R: foreground, frontal enough, in the mask, a margin from the silhouette and from a depth
 // step; φ ramps up from R's border.
 TEST(ChangeRegion, KeepsAwayFromSilhouettesAndSteps) {

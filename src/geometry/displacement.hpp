@@ -116,9 +116,10 @@ struct DisplacementView {
   // H×W×3 view-space target normals on the foreground: in the loop the predicted normals.
   Image target_normals;
   // H×W×3 view-space null normals: what the target is when the view asks for no change (in the
-  // loop the mesh's face normals for a backend that predicts surface normals, the flat (0, 0, 1)
-  // for one that predicts detail; pipeline/refine_geometry.cpp). target == null (bitwise) means
-  // "no change".
+  // loop the mesh's face normals for a backend that predicts surface normals; for one that
+  // predicts detail the same model's normals of the unrefined render, or the flat (0, 0, 1) with
+  // fusion.detail_null "flat"; pipeline/refine_geometry.cpp). target == null (bitwise) means "no
+  // change".
   Image null_normals;
   // How target and null make the residual (residual_integration.hpp): the difference, or only
   // the relief the target adds to the null's (the loop's built-in detail normals against those

@@ -72,6 +72,7 @@ class Gate:
         with self.cond:
             if self.running + self.waiting >= self.slots + self.queue:
                 self.refused += 1
+                self.cond.notify_all()
                 return False
             self.waiting += 1
             return True
@@ -82,6 +83,7 @@ class Gate:
         with self.cond:
             if not self.cond.wait_for(lambda: self.running < self.slots, timeout):
                 self.timed_out += 1
+                self.cond.notify_all()
                 return False
             self.waiting -= 1
             self.running += 1
@@ -96,6 +98,16 @@ class Gate:
             else:
                 self.waiting -= 1
             self.cond.notify()
+
+    def hold_until_turned_away(self, seen, timeout):
+        """The `slow` fault's hold: returns once more than `seen` calls were refused or timed out,
+        or after `timeout` seconds."""
+        with self.cond:
+            self.cond.wait_for(lambda: self.refused + self.timed_out > seen, timeout)
+
+    def turned_away(self):
+        with self.cond:
+            return self.refused + self.timed_out
 
     def state(self):
         """The queue now, for the server metadata (GET /v2): what an operator watches."""
@@ -156,8 +168,9 @@ class Fault:
     (default: every later call) fail with MODE, to test a client's fault handling: 500 or 503
     (an error answer; 503 with Retry-After: 1), hang (no answer: the client's timeout), exit (the
     process dies mid-request, like a killed worker), shape (an output of the wrong shape), dtype
-    (INT32 instead of FP32), nan (NaN values, binary outputs), slow (the call holds its slot for
-    2 s, then answers normally: fills the queue for the load tests)."""
+    (INT32 instead of FP32), nan (NaN values, binary outputs), slow (the call holds its slot until
+    the queue turns another call away, refused or timed out, at most 30 s, then answers normally:
+    fills the queue for the load tests without a guess about timing)."""
 
     MODES = ("500", "503", "hang", "exit", "shape", "dtype", "nan", "slow")
 
@@ -410,6 +423,8 @@ class Handler(BaseHTTPRequestHandler):
         model = self.worker.models.get(split[0])
         length = self._body_length()
         gate = self.worker.gate
+        # Before this call holds a place: what the `slow` fault waits to see grow.
+        self.turned_away_before = gate.turned_away()
         if not gate.enter():
             retry = gate.retry_after()
             self._refuse_unread(length, 503, gate.busy_message(retry),
@@ -453,7 +468,7 @@ class Handler(BaseHTTPRequestHandler):
         if mode == "hang":
             time.sleep(3600)
         if mode == "slow":
-            time.sleep(2)
+            self.worker.gate.hold_until_turned_away(self.turned_away_before, 30)
         if mode in ("500", "503"):
             if mode == "503":
                 self._send(503, json.dumps({"error": "fault injected: busy"}).encode(),

@@ -690,8 +690,9 @@ class PromptCacheRecordFaultTest(unittest.TestCase):
 class LoadTest(unittest.TestCase):
     """Issue 19: the bounded queue (503 with Retry-After, answered before the body), the request
     timeout, and 413 answered from the headers. The call that fills the queue is held by the
-    `slow` fault (2 s in its slot), and the tests wait for the worker to report it running
-    (GET /v2's queue state), so that "the queue is full" is a fact, not a guess about timing."""
+    `slow` fault (it keeps its slot until the queue turns another call away), and the tests wait
+    for the worker to report it running (GET /v2's queue state), so that "the queue is full" is a
+    fact, not a guess about timing."""
 
     ENCODE = "/v2/models/flux_vae_encode/infer"
 

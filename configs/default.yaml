@@ -79,7 +79,8 @@ geometry:
 fusion:
   method: displacement  # displacement|poisson: displacement: only what each view asks changes (geometry/displacement.hpp); poisson: the paper's whole-mesh screened Poisson (the keys below it)
   detail_surface: faces  # faces|shading: displacement: the built-in relief is added to the mesh's faces (a flat relief changes nothing) or to the surface its shading normals show (removes facets too)
-  detail_null: render  # render|flat: displacement, faces: the built-in relief is measured against the relief of the render the view was refined from (only what the refinement changed) or against flat (all of it)
+  shading_crease_deg: 30  # float: displacement, shading: corner normals further than this many degrees from their face count as a crease and the face keeps its own normal there (30; 180: none)
+  detail_null: render  # render|flat: displacement: the built-in relief is measured against the relief of the render the view was refined from (only what the refinement changed) or against flat (all of it)
   detail_residual: grow  # grow|difference: displacement, render null: only the relief the refinement added beyond the render's (grow) or all of its change, lost relief included (difference)
   min_cosine: 0.35  # float: displacement: a view changes pixels whose camera cosine is at least this (0.35)
   margin_pixels: 3  # int: displacement: the change region keeps this far from silhouettes and depth steps (3)

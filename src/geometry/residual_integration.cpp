@@ -184,7 +184,6 @@ std::optional<Eigen::Vector2d> depth_slope(const Eigen::Vector3d& normal, double
   return Eigen::Vector2d((normal.x() / len) / z, -(normal.y() / len) / z);
 }
 
-// One component of the residual under `rule` (residual_integration.hpp).
 double residual_slope(double target, double null, ResidualRule rule) {
   if (rule == ResidualRule::kDifference) return target - null;
   const double grown = std::max(0.0, std::abs(target) - std::abs(null));

@@ -43,6 +43,9 @@ struct ResidualGradients {
 // sign. Continuous in both slopes; equal slopes give 0 under both rules.
 enum class ResidualRule { kDifference, kGrowOnly };
 
+// One component g_c of the residual under `rule`, from the target's and the null's slopes.
+[[nodiscard]] double residual_slope(double target, double null, ResidualRule rule);
+
 // g on the pixels of `region` (H×W×1, > 0.5), 0 elsewhere. Both normal maps are H×W×3 view-space
 // normals (DESIGN.md section 2), normalized here; n_z is clamped below at min_normal_z as in
 // integrate_bini. Where target and null are bitwise equal g is exactly 0 (the same arithmetic on

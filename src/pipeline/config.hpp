@@ -93,9 +93,18 @@ struct RefineConfig {
     std::string method = "displacement";
     // Detail normals (the built-in relief) are relief on the mesh's faces ("faces": a flat relief
     // changes nothing) or on the surface its shading normals show ("shading": the facets of a
-    // coarse mesh go too; bench/RESULTS.md has both on spot).
+    // coarse mesh go too, a view asks for that change even where its image did not change).
+    // Built-in full at 256 px, Chamfer against LQ's, spot / fuze / the truck: faces +0.1 / 0.0 /
+    // +0.9%, shading −21 / −47 / +68% (the truck is low-poly by design, its normals smooth over
+    // flat panels, and the eval's HQ is those panels; bench/RESULTS.md). Faces stays the default.
     std::string detail_surface = "faces";
-    // With detail_surface "faces", what a view's detail normals are measured against: "render",
+    // With detail_surface "shading", the crease angle of the shading surface (degrees, [0, 180]): a
+    // corner normal further than this from its face's normal counts as the other side of an edge
+    // and the face keeps its own normal there (render/gbuffer.hpp crease_limited_normal_image).
+    // 180 interpolates every corner: fuze's flat caps, whose rim normals average cap and side,
+    // became domes (Chamfer +23% against −47% at 30).
+    double shading_crease_deg = 30.0;
+    // What a view's detail normals are measured against (either surface): "render",
     // the model's detail normals of the render the view was refined from (the relief of what the
     // refinement changed: a view whose texture did not change asks for no height, and decals the
     // input already had are not embossed); "flat", the flat normal (the refined image's whole

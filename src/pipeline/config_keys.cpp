@@ -428,10 +428,15 @@ std::vector<Entry> make_entries() {
       {"faces", "shading"},
       "displacement: the built-in relief is added to the mesh's faces (a flat relief changes "
       "nothing) or to the surface its shading normals show (removes facets too)"));
+  t.push_back(float_entry(
+      "fusion.shading_crease_deg", [](Config & c) -> auto& { return c.fusion.shading_crease_deg; },
+      0.0, 180.0,
+      "displacement, shading: corner normals further than this many degrees from their face "
+      "count as a crease and the face keeps its own normal there (30; 180: none)"));
   t.push_back(choice_entry(
       "fusion.detail_null", [](Config & c) -> auto& { return c.fusion.detail_null; },
       {"render", "flat"},
-      "displacement, faces: the built-in relief is measured against the relief of the render "
+      "displacement: the built-in relief is measured against the relief of the render "
       "the view was refined from (only what the refinement changed) or against flat (all of it)"));
   t.push_back(choice_entry(
       "fusion.detail_residual", [](Config & c) -> auto& { return c.fusion.detail_residual; },

@@ -3,12 +3,14 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <optional>
 
 #include "geometry/bini.hpp"
 #include "geometry/fusion.hpp"
 #include "geometry/l0_smoothing.hpp"
 #include "geometry/normal_blend.hpp"
 #include "geometry/reliability_filter.hpp"
+#include "geometry/residual_integration.hpp"
 #include "geometry/unproject.hpp"
 #include "pipeline/refine_detail.hpp"
 
@@ -31,10 +33,13 @@ Image flat_normals(int h, int w) {
   return out;
 }
 
-// fusion.detail_surface "shading": the detail normals `d` as relief on the surface the render's
-// shading normals n_r show, not on its faces: per foreground pixel the normal whose depth slopes
-// are s(n_r) + s(d) (n_z clamped below at min_z as in the residual), (0, 0, 1) elsewhere.
-Image relief_on_shading(const GBuffer& g, const Image& d, double min_z) {
+// fusion.detail_surface "shading": the detail normals `d` as relief on the surface the mesh's
+// shading normals n_s show (their creases kept: crease_limited_normal_image), not on its faces:
+// per foreground pixel the normal whose depth slopes are s(n_s) + g, g the detail's residual
+// slope against its null d0 under `rule` (residual_integration.hpp; s(d) itself without a null),
+// n_z clamped below at min_z as in the residual; (0, 0, 1) elsewhere.
+Image relief_on_shading(const GBuffer& g, const Image& shading, const Image& d, const Image* d0,
+                        ResidualRule rule, double min_z) {
   Image out(d.height(), d.width(), 3, 0.0f);
   for (std::size_t i = 0; i < out.pixel_count(); ++i) {
     float* o = out.data().data() + 3 * i;
@@ -42,15 +47,35 @@ Image relief_on_shading(const GBuffer& g, const Image& d, double min_z) {
       o[2] = 1.0f;
       continue;
     }
-    const float* r = g.normal.data().data() + 3 * i;
-    const float* p = d.data().data() + 3 * i;
-    const double rz = std::max(double{r[2]}, min_z);
-    const double pz = std::max(double{p[2]}, min_z);
-    const Eigen::Vector3d n =
-        Eigen::Vector3d(r[0] / rz + p[0] / pz, r[1] / rz + p[1] / pz, 1.0).normalized();
+    const auto at = [i](const Image& im) {
+      const float* p = im.data().data() + 3 * i;
+      return Eigen::Vector3d(p[0], p[1], p[2]);
+    };
+    const auto s = depth_slope(at(shading), min_z);
+    Eigen::Vector2d relief = Eigen::Vector2d::Zero();
+    if (const auto t = depth_slope(at(d), min_z); t && !d0) {
+      relief = *t;
+    } else if (const auto n0 = t ? depth_slope(at(*d0), min_z) : std::nullopt; n0) {
+      for (int c = 0; c < 2; ++c) relief[c] = residual_slope((*t)[c], (*n0)[c], rule);
+    }
+    if (relief.isZero(0.0) || !s) {
+      // No relief: the shading normal as it is (so that where it is the face's, the residual
+      // against the face normals is exactly 0).
+      for (int k = 0; k < 3; ++k) o[k] = shading.data()[3 * i + k];
+      continue;
+    }
+    // depth_slope's (s_u, s_v) = (n_x / n_z, −n_y / n_z): back to a normal.
+    const Eigen::Vector2d slope = *s + relief;
+    const Eigen::Vector3d n = Eigen::Vector3d(slope[0], -slope[1], 1.0).normalized();
     for (int k = 0; k < 3; ++k) o[k] = static_cast<float>(n[k]);
   }
   return out;
+}
+
+// fusion.detail_residual: how the built-in relief's residual is taken against its null.
+ResidualRule detail_rule(const RefineConfig& config) {
+  return config.fusion.detail_residual == "grow" ? ResidualRule::kGrowOnly
+                                                 : ResidualRule::kDifference;
 }
 
 // The current mesh changed (a fusion or a displacement): it becomes M̃_i, rendered anew.
@@ -74,7 +99,7 @@ void refine_geometry(Loop& loop, ViewWork& w, RefineViewRecord& rec) {
   w.pred = loop.backend->predict_normals(w.refined_rgb, g.foreground, w.context);
   if (displacement_fusion(config)) {
     if (loop.backend->normals_kind() == NormalsKind::kDetail &&
-        config.fusion.detail_surface == "faces" && config.fusion.detail_null == "render") {
+        config.fusion.detail_null == "render") {
       // The null of the detail residual: the same model's detail normals of the render the
       // view was refined from (displace below). Same input, same normals: a view whose image
       // did not change moves nothing.
@@ -138,15 +163,16 @@ void displace(Loop& loop, ViewWork& w, RefineViewRecord& rec, int order) {
   dv.target_normals = w.pred;
   if (loop.backend->normals_kind() == NormalsKind::kDetail &&
       loop.config.fusion.detail_surface == "shading") {
+    const Image shading =
+        crease_limited_normal_image(w.g, loop.current, loop.config.fusion.shading_crease_deg);
     dv.target_normals =
-        relief_on_shading(w.g, w.pred, loop.config.fusion.displacement.min_normal_z);
+        relief_on_shading(w.g, shading, w.pred, w.pred_null.empty() ? nullptr : &w.pred_null,
+                          detail_rule(loop.config), loop.config.fusion.displacement.min_normal_z);
     dv.null_normals = w.geometric_n;
   } else if (loop.backend->normals_kind() == NormalsKind::kDetail) {
     dv.null_normals =
         w.pred_null.empty() ? flat_normals(w.pred.height(), w.pred.width()) : w.pred_null;
-    if (!w.pred_null.empty() && loop.config.fusion.detail_residual == "grow") {
-      dv.rule = ResidualRule::kGrowOnly;
-    }
+    if (!w.pred_null.empty()) dv.rule = detail_rule(loop.config);
   } else {
     dv.null_normals = w.geometric_n;
   }

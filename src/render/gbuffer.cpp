@@ -8,6 +8,7 @@
 #include <exception>
 #include <limits>
 #include <mutex>
+#include <numbers>
 #include <optional>
 #include <string>
 
@@ -159,6 +160,57 @@ Image face_normal_image(const GBuffer& g, const Mesh& mesh) {
     const std::int32_t f = g.face_id[i];
     if (f < 0) continue;
     Eigen::Vector3d n = r * face_normal(mesh, static_cast<std::size_t>(f)).cast<double>();
+    const Eigen::Vector3d s(shading[3 * i], shading[3 * i + 1], shading[3 * i + 2]);
+    if (n.dot(s) < 0.0) n = -n;
+    for (int c = 0; c < 3; ++c) o[3 * i + c] = static_cast<float>(n[c]);
+  }
+  return out;
+}
+
+Image crease_limited_normal_image(const GBuffer& g, const Mesh& mesh, double crease_deg) {
+  if (!std::isfinite(crease_deg) || crease_deg < 0.0 || crease_deg > 180.0) {
+    throw InputError("crease angle must be within [0, 180] degrees, got " +
+                     std::to_string(crease_deg));
+  }
+  std::optional<Mesh> with_normals;
+  if (!mesh.has_normals()) {
+    with_normals.emplace(mesh);
+    compute_vertex_normals(*with_normals);
+  }
+  const Mesh& m = with_normals ? *with_normals : mesh;
+  const double min_cos = std::cos(crease_deg * std::numbers::pi / 180.0);
+  const double kSameCos = std::cos(1e-3);  // 0.06°
+  Image out(g.normal.height(), g.normal.width(), 3, 0.0f);
+  const Eigen::Matrix3d r = view_rotation(g.camera);
+  const float* shading = g.normal.data().data();
+  const float* bary = g.barycentric.data().data();
+  float* o = out.data().data();
+  for (std::size_t i = 0; i < g.face_id.size(); ++i) {
+    const std::int32_t f = g.face_id[i];
+    if (f < 0) continue;
+    const auto fi = static_cast<std::size_t>(f);
+    Eigen::Vector3d face = face_normal(m, fi).cast<double>();
+    const Eigen::Vector3i& nf = m.normal_faces[fi];
+    Eigen::Vector3d corners[3];
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int k = 0; k < 3; ++k) {
+      corners[k] = m.normals[static_cast<std::size_t>(nf[k])].cast<double>();
+      mean += corners[k];
+    }
+    if (face.dot(mean) < 0.0) face = -face;  // the side the corner normals face
+    Eigen::Vector3d n = Eigen::Vector3d::Zero();
+    int creases = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double len = corners[k].norm();
+      // A crease, or the face's own normal to within rounding: either way the face normal.
+      const double c = len > 0.0 ? corners[k].dot(face) / len : -1.0;
+      const bool crease = c < min_cos || c > kSameCos;
+      creases += crease;
+      n += double{bary[3 * i + k]} * (crease ? face : corners[k] / len);
+    }
+    // Every corner a crease: face_normal_image's value, bit for bit (the residual against it is 0).
+    n = creases == 3 || !(n.norm() > 0.0) ? Eigen::Vector3d(r * face_normal(m, fi).cast<double>())
+                                          : Eigen::Vector3d(r * n.normalized());
     const Eigen::Vector3d s(shading[3 * i], shading[3 * i + 1], shading[3 * i + 2]);
     if (n.dot(s) < 0.0) n = -n;
     for (int c = 0; c < 3; ++c) o[3 * i + c] = static_cast<float>(n[c]);

@@ -16,6 +16,7 @@
 
 #include "../temp_dir.hpp"
 #include "core/camera.hpp"
+#include "core/primitives.hpp"
 #include "eval/evaluate.hpp"
 #include "io/mesh_io.hpp"
 #include "pipeline/refine.hpp"
@@ -233,6 +234,76 @@ TEST(Fidelity, BuiltinGeometryOnlyOnAnUnchangedImageChangesNothing) {
   std::int64_t moved = 0;
   for (const RefineViewRecord& v : flat.views) moved += v.vertices_moved;
   EXPECT_GT(moved, 0);
+  fs::remove_all(dir);
+}
+
+// Area-weighted mean of |‖p‖ − 0.5| over seven points of every face: how far a mesh is from the
+// sphere of radius 0.5.
+double sphere_distance(const Mesh& m) {
+  static constexpr double kPoints[7][3] = {{1. / 3, 1. / 3, 1. / 3},
+                                           {2. / 3, 1. / 6, 1. / 6},
+                                           {1. / 6, 2. / 3, 1. / 6},
+                                           {1. / 6, 1. / 6, 2. / 3},
+                                           {.5, .5, 0},
+                                           {0, .5, .5},
+                                           {.5, 0, .5}};
+  double sum = 0.0, area = 0.0;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    const double a = face_area(m, f);
+    for (const auto& w : kPoints) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      for (int k = 0; k < 3; ++k) p += w[k] * m.positions[m.faces[f][k]].cast<double>();
+      sum += a * std::abs(p.norm() - 0.5) / 7.0;
+    }
+    area += a;
+  }
+  return sum / area;
+}
+
+// fusion.detail_surface "shading" with the image unchanged (geometry only): the only change a
+// view asks for is the one from the mesh's faces to the surface its shading normals show. A
+// coarse sphere (8 rings, 16 segments) moves toward the sphere its normals describe; at a crease
+// angle of 0 the shading surface is the faces and nothing moves; a cube whose corners average
+// their faces' normals (54.7° from each) stays a cube at the default crease angle, where the
+// interpolated normals would round it.
+TEST(Fidelity, BuiltinShadingSurfaceRoundsFacetsAndKeepsCreases) {
+  const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "shading_surface", false);
+  RefineConfig c = identity_texture_config();
+  c.run.backend = "builtin";
+  c.run.texture_only = false;
+  c.run.geometry_only = true;
+  c.fusion.detail_surface = "shading";
+  const Image texture = sphere_texture(256, 128, 0.05);
+  const Mesh sphere = textured_sphere(texture, 8, 16);
+  const RefineResult r = refine_mesh(sphere, c, dir / "sphere");
+  const double before = sphere_distance(sphere);
+  const double after = sphere_distance(r.mesh);
+  std::printf("coarse sphere, shading surface: mean distance to the sphere %.3g -> %.3g\n", before,
+              after);
+  EXPECT_LT(after, 0.6 * before);
+
+  const double default_crease = c.fusion.shading_crease_deg;
+  c.fusion.shading_crease_deg = 0.0;
+  const RefineResult flat = refine_mesh(sphere, c, dir / "crease0");
+  for (const RefineViewRecord& v : flat.views) EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+  EXPECT_TRUE(flat.mesh.positions == sphere.positions);
+
+  c.fusion.shading_crease_deg = default_crease;
+  Mesh cube = make_cube(1.0f);
+  cube.normals.clear();
+  for (const Eigen::Vector3f& p : cube.positions) cube.normals.push_back(p.normalized());
+  cube.normal_faces = cube.faces;
+  Material mat;
+  mat.base_color_texture = std::make_shared<const Image>(texture);
+  cube.materials = {mat};
+  const RefineResult kept = refine_mesh(cube, c, dir / "cube");
+  int geometry_views = 0;
+  for (const RefineViewRecord& v : kept.views) {
+    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+    geometry_views += v.type == RefineType::kSignificant || v.type == RefineType::kMinor;
+  }
+  EXPECT_GE(geometry_views, 2);
+  EXPECT_TRUE(kept.mesh.positions == cube.positions);
   fs::remove_all(dir);
 }
 

@@ -373,6 +373,48 @@ TEST(Render, FaceNormalImageIsThePlaneOfEachFace) {
   EXPECT_GT(widest_bend * 180.0 / std::numbers::pi, 15.0);  // shading is not the face's plane
 }
 
+// The largest difference between two normal layers over the covered pixels of `g`.
+double max_normal_difference(const GBuffer& g, const Image& a, const Image& b) {
+  double worst = 0.0;
+  for (int y = 0; y < g.normal.height(); ++y) {
+    for (int x = 0; x < g.normal.width(); ++x) {
+      if (g.foreground.at(y, x) == 0.0f) continue;
+      worst = std::max(worst, (vec3(a, y, x) - vec3(b, y, x)).norm());
+    }
+  }
+  return worst;
+}
+
+// A cube whose corners carry the averaged normal (each 54.7° from its three faces, the way a
+// mesh smooth-shaded across its edges stores them): within the crease angle every corner is a
+// crease and the layer is the faces' planes; at 180° it is the renderer's own interpolation. On a
+// subdivided sphere (corners within about 4° of their faces) a 30° crease changes nothing.
+TEST(Render, CreaseLimitedNormalsKeepCreasesAndSmoothCurves) {
+  Mesh cube = make_cube(1.0f);
+  cube.normals.clear();
+  for (const Eigen::Vector3f& p : cube.positions) cube.normals.push_back(p.normalized());
+  cube.normal_faces = cube.faces;
+  const Camera cam = make_camera(30, 25, 96, 0.9);
+  const GBuffer g = render_gbuffer(cube, cam);
+  const Image faces = face_normal_image(g, cube);
+  EXPECT_LT(max_normal_difference(g, crease_limited_normal_image(g, cube, 30.0), faces), 1e-6);
+  EXPECT_LT(max_normal_difference(g, crease_limited_normal_image(g, cube, 54.0), faces), 1e-6);
+  EXPECT_LT(max_normal_difference(g, crease_limited_normal_image(g, cube, 180.0), g.normal), 1e-5);
+  EXPECT_GT(max_normal_difference(g, g.normal, faces), 0.3);  // the smooth layer does bend
+  EXPECT_LT(max_normal_difference(g, crease_limited_normal_image(g, cube, 0.0), faces), 1e-6);
+
+  Mesh sphere = make_icosphere(3, 0.5f);
+  compute_vertex_normals(sphere);
+  const GBuffer gs = render_gbuffer(sphere, cam);
+  EXPECT_LT(max_normal_difference(gs, crease_limited_normal_image(gs, sphere, 30.0), gs.normal),
+            1e-5);
+  EXPECT_GT(max_normal_difference(gs, face_normal_image(gs, sphere), gs.normal), 0.02);
+
+  EXPECT_THROW((void)crease_limited_normal_image(g, cube, -1.0), InputError);
+  EXPECT_THROW((void)crease_limited_normal_image(g, cube, 181.0), InputError);
+  EXPECT_THROW((void)crease_limited_normal_image(g, cube, std::nan("")), InputError);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Texture, colour, face ids.
 // ---------------------------------------------------------------------------------------------

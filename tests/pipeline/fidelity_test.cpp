@@ -180,6 +180,16 @@ TEST(Fidelity, ReferenceTextureMovesTowardTheSourceAndNeedsItAligned) {
 // Identity with geometry on (issue 16): every view's target normals are the null blend's, so the
 // displacement fusion moves nothing and subdivides nothing — the refined mesh is the input's, bit
 // for bit, and the export keeps its buffers.
+// Expects that no view of `r` moved a vertex; returns how many views refined geometry.
+int still_geometry_views(const RefineResult& r) {
+  int geometry_views = 0;
+  for (const RefineViewRecord& v : r.views) {
+    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+    geometry_views += v.type == RefineType::kSignificant || v.type == RefineType::kMinor;
+  }
+  return geometry_views;
+}
+
 TEST(Fidelity, IdentityWithGeometryLeavesTheMeshBitIdentical) {
   const fs::path dir = testing_fixture::fresh_dir("e3d_fidelity", "identity_geometry", false);
   const Mesh input = textured_sphere(sphere_texture(256, 128, 0.05));
@@ -219,12 +229,7 @@ TEST(Fidelity, BuiltinGeometryOnlyOnAnUnchangedImageChangesNothing) {
   c.run.texture_only = false;
   c.run.geometry_only = true;
   const RefineResult r = refine_mesh(input, c, dir);
-  int geometry_views = 0;
-  for (const RefineViewRecord& v : r.views) {
-    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
-    geometry_views += v.type == RefineType::kSignificant || v.type == RefineType::kMinor;
-  }
-  EXPECT_GE(geometry_views, 4);
+  EXPECT_GE(still_geometry_views(r), 4);
   EXPECT_TRUE(r.mesh.positions == input.positions);
   EXPECT_TRUE(r.mesh.faces == input.faces);
   EXPECT_TRUE(same_texture(r.mesh, input));
@@ -285,7 +290,7 @@ TEST(Fidelity, BuiltinShadingSurfaceRoundsFacetsAndKeepsCreases) {
   const double default_crease = c.fusion.shading_crease_deg;
   c.fusion.shading_crease_deg = 0.0;
   const RefineResult flat = refine_mesh(sphere, c, dir / "crease0");
-  for (const RefineViewRecord& v : flat.views) EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
+  EXPECT_GE(still_geometry_views(flat), 2);
   EXPECT_TRUE(flat.mesh.positions == sphere.positions);
 
   c.fusion.shading_crease_deg = default_crease;
@@ -297,12 +302,7 @@ TEST(Fidelity, BuiltinShadingSurfaceRoundsFacetsAndKeepsCreases) {
   mat.base_color_texture = std::make_shared<const Image>(texture);
   cube.materials = {mat};
   const RefineResult kept = refine_mesh(cube, c, dir / "cube");
-  int geometry_views = 0;
-  for (const RefineViewRecord& v : kept.views) {
-    EXPECT_EQ(v.vertices_moved, 0) << "view " << v.order;
-    geometry_views += v.type == RefineType::kSignificant || v.type == RefineType::kMinor;
-  }
-  EXPECT_GE(geometry_views, 2);
+  EXPECT_GE(still_geometry_views(kept), 2);
   EXPECT_TRUE(kept.mesh.positions == cube.positions);
   fs::remove_all(dir);
 }

@@ -179,7 +179,7 @@ Image crease_limited_normal_image(const GBuffer& g, const Mesh& mesh, double cre
   }
   const Mesh& m = with_normals ? *with_normals : mesh;
   const double min_cos = std::cos(crease_deg * std::numbers::pi / 180.0);
-  const double kSameCos = std::cos(1e-3);  // 0.06°
+  const double same_cos = std::cos(1e-3);  // 0.06°
   Image out(g.normal.height(), g.normal.width(), 3, 0.0f);
   const Eigen::Matrix3d r = view_rotation(g.camera);
   const float* shading = g.normal.data().data();
@@ -204,7 +204,7 @@ Image crease_limited_normal_image(const GBuffer& g, const Mesh& mesh, double cre
       const double len = corners[k].norm();
       // A crease, or the face's own normal to within rounding: either way the face normal.
       const double c = len > 0.0 ? corners[k].dot(face) / len : -1.0;
-      const bool crease = c < min_cos || c > kSameCos;
+      const bool crease = c < min_cos || c > same_cos;
       creases += crease;
       n += double{bary[3 * i + k]} * (crease ? face : corners[k] / len);
     }

@@ -3,8 +3,14 @@
 // by material: model → HQ by the model sample's material, HQ → model by the HQ sample's. With
 // CELLS=1 also the HQ → model change B − A summed over cells of a tenth of the normalized extent,
 // the cells that lose and gain most. Several seeds tell the metric's sampling noise from a change.
+// Each seed also prints the Chamfer-L2 to the surfaces themselves: each model's samples against
+// the other's triangles (Open3D's RaycastingScene, exact point-to-triangle distance), which has
+// no sample-spacing term: the sample-to-sample estimate is biased by the spacing of the samples
+// it searches, and resolves differences of a few tenths of a percent only with many samples.
 //   bench_chamfer_parts HQ A B [samples = 200000] [seeds = 1]
+#include <open3d/core/Tensor.h>
 #include <open3d/geometry/KDTreeFlann.h>
+#include <open3d/t/geometry/RaycastingScene.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -40,6 +46,39 @@ std::vector<double> nearest(const e3d::SurfaceSamples& from, const e3d::SurfaceS
   }
   return out;
 }
+
+// Exact distances to one mesh's triangles.
+class SurfaceDistance {
+ public:
+  explicit SurfaceDistance(const e3d::Mesh& mesh) {
+    namespace core = open3d::core;
+    std::vector<float> v;
+    for (const Eigen::Vector3f& p : mesh.positions) v.insert(v.end(), {p.x(), p.y(), p.z()});
+    std::vector<std::uint32_t> f;
+    for (const Eigen::Vector3i& t : mesh.faces) {
+      for (int k = 0; k < 3; ++k) f.push_back(static_cast<std::uint32_t>(t[k]));
+    }
+    const auto nv = static_cast<std::int64_t>(mesh.positions.size());
+    const auto nf = static_cast<std::int64_t>(mesh.faces.size());
+    scene_.AddTriangles(core::Tensor(v, {nv, 3}, core::Float32),
+                        core::Tensor(f, {nf, 3}, core::UInt32));
+  }
+  // Mean d² of `s`'s points to the triangles.
+  double mean_d2(const e3d::SurfaceSamples& s) {
+    namespace core = open3d::core;
+    std::vector<float> q;
+    for (const Eigen::Vector3f& p : s.points) q.insert(q.end(), {p.x(), p.y(), p.z()});
+    const core::Tensor d = scene_.ComputeDistance(
+        core::Tensor(q, {static_cast<std::int64_t>(s.points.size()), 3}, core::Float32));
+    const float* p = d.GetDataPtr<float>();
+    double sum = 0.0;
+    for (std::size_t i = 0; i < s.points.size(); ++i) sum += double{p[i]} * double{p[i]};
+    return sum / static_cast<double>(s.points.size());
+  }
+
+ private:
+  open3d::t::geometry::RaycastingScene scene_;
+};
 
 // Σ d² / N per material of the samples' faces.
 std::vector<double> by_material(const e3d::Mesh& mesh, const e3d::SurfaceSamples& s,
@@ -108,6 +147,7 @@ int main(int argc, char** argv) {
   const e3d::Similarity t = e3d::normalization_of(hq);
   for (e3d::Mesh* m : {&hq, &a, &b}) e3d::apply_similarity(*m, t);
   std::printf("%s: A %s, B %s; %d samples per model\n", argv[1], argv[2], argv[3], count);
+  SurfaceDistance to_hq(hq), to_a(a), to_b(b);
   for (int seed = 0; seed < seeds; ++seed) {
     const auto s = static_cast<std::uint64_t>(seed);
     const e3d::SurfaceSamples sh = e3d::sample_surface(hq, count, s);
@@ -131,6 +171,10 @@ int main(int argc, char** argv) {
     const double cb = 0.5 * (total(mb) + total(hb));
     std::printf("  Chamfer-L2 A %.5e  B %.5e  (%+.2f%%); model -> HQ %+.3e, HQ -> model %+.3e\n",
                 ca, cb, 100.0 * (cb / ca - 1.0), total(mb) - total(ma), total(hb) - total(ha));
+    const double surface_a = 0.5 * (to_hq.mean_d2(sa) + to_a.mean_d2(sh));
+    const double surface_b = 0.5 * (to_hq.mean_d2(sb) + to_b.mean_d2(sh));
+    std::printf("  to the surfaces: Chamfer-L2 A %.5e  B %.5e  (%+.2f%%)\n", surface_a, surface_b,
+                100.0 * (surface_b / surface_a - 1.0));
   }
   return 0;
 }

@@ -142,14 +142,14 @@ Image depth_to_gray(const GBuffer& gbuffer);
 // The mesh's shading normals at each covered pixel with its creases kept: per face, a corner
 // normal more than `crease_deg` degrees from the face's normal is taken as the face normal (that
 // corner belongs to a surface on the other side of an edge the mesh's faces do not resolve), the
-// corners are interpolated with the pixel's barycentrics and normalized. A face none of whose
-// corners bends from it by more than 0.06° (or all by more than `crease_deg`) gets
-// face_normal_image's value bit for bit. 180 gives the normal layer's interpolation, 0
-// face_normal_image. A decimated curved surface keeps its smooth normals
-// (corners within a few degrees of their faces); a flat cap whose rim vertices average the cap and
-// the side does not bend into a dome. View space, unit, turned to the side seen; 0 on the
-// background. Meshes without normals use compute_vertex_normals' (as MeshRenderer does). Throws
-// InputError for crease_deg outside [0, 180] or non-finite.
+// corners are interpolated with the pixel's barycentrics and normalized. A face each of whose
+// corners is beyond `crease_deg` or within 0.06° of it gets face_normal_image's value bit for bit.
+// 180 gives the normal layer's interpolation, 0 face_normal_image. A decimated curved surface
+// keeps its smooth normals (its corners bend from their faces by less than the crease angle); a
+// flat cap whose rim vertices average the cap and the side does not bend into a dome. View space,
+// unit, turned to the side seen; 0 on the background. Meshes without normals use
+// compute_vertex_normals' (as MeshRenderer does). Throws InputError for crease_deg outside
+// [0, 180] or non-finite.
 [[nodiscard]] Image crease_limited_normal_image(const GBuffer& g, const Mesh& mesh,
                                                 double crease_deg);
 

@@ -27,7 +27,8 @@
 // time for the ratio column; our depth (pixel units, NaN off the mask) is written to
 // REF_DIR/e3d_depth.npy for bench/bini_compare.py. REPEATS (default 1) runs the
 // solve that many times and prints each. K=v, TOL=v, CGTOL=v and MAXOUTER=n override k, the outer
-// and CG tolerances and the outer cap.
+// and CG tolerances and the outer cap. In both modes PREDICT=0 turns BiniOptions::predict_start
+// off (CG warm-started from the last z alone, as the reference does).
 
 #include <omp.h>
 
@@ -54,6 +55,11 @@
 #include "render/gbuffer.hpp"
 
 namespace {
+
+bool env_is(const char* name, const char* value) {
+  const char* v = std::getenv(name);
+  return v != nullptr && std::string(v) == value;
+}
 
 double cpu_seconds() {
   timespec t{};
@@ -91,6 +97,7 @@ void run(const char* name, const e3d::MeshRenderer& renderer, const e3d::Mesh& m
     if (std::getenv("IC")) o.preconditioner = e3d::BiniPreconditioner::kIncompleteCholesky;
     if (std::getenv("MG")) o.preconditioner = e3d::BiniPreconditioner::kMultigrid;
     if (std::getenv("MINNZ")) o.min_normal_z = std::atof(std::getenv("MINNZ"));
+    o.predict_start = !env_is("PREDICT", "0");
     if (std::getenv("TRACE"))
       o.progress = [](int it, double e, int cg) { std::printf("  %d %.9g %d\n", it, e, cg); };
     const double c0 = cpu_seconds();
@@ -153,6 +160,7 @@ int run_reference(const std::string& data, const std::string& ref, int repeats) 
   o.normalize_normals = std::getenv("NORMALIZE") != nullptr || std::getenv("MINNZ") != nullptr;
   o.throw_on_max_iterations = false;
   if (std::getenv("JACOBI")) o.preconditioner = e3d::BiniPreconditioner::kJacobi;
+  o.predict_start = !env_is("PREDICT", "0");
   if (std::getenv("TRACE"))
     o.progress = [](int it, double e, int cg) { std::printf("  %d %.9g %d\n", it, e, cg); };
   double ref_seconds = 0.0;

@@ -46,6 +46,42 @@ void check_positive(double value, const char* name) {
 
 double sigmoid(double t) { return 1.0 / (1.0 + std::exp(-t)); }
 
+// Halvings of an outer step that raises the energy before the loop stays where it was.
+constexpr int kMaxHalvings = 3;
+
+// The predicted start of an outer iteration's CG (BiniOptions::predict_start): the last z plus
+// the last outer step d = z − z_prev scaled by β = dᵀ(b − A z) / dᵀA d, the factor that minimizes
+// the A-norm error of z + β d for the new system (a Galerkin step along d), so the start is never
+// farther from the new solution, in that norm, than z itself. Also sets z_prev = z (before the
+// step). d, zp and q are work vectors. Returns β (0 where dᵀA d is not positive).
+double predict_start(const Grid& g, const System& s, const std::vector<double>& b,
+                     std::vector<double>& z, std::vector<double>& z_prev,
+                     bini_detail::Padded& d, bini_detail::Padded& zp, std::vector<double>& q,
+                     int nt) {
+  const Index n = g.n;
+  double* dd = d.data();
+  double* zz = zp.data();
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+  for (Index i = 0; i < n; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    dd[i] = z[ui] - z_prev[ui];
+    zz[i] = z[ui];
+    z_prev[ui] = z[ui];
+  }
+  bini_detail::apply(g, s, zz, q.data(), nt);
+  const double dr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
+    const auto ui = static_cast<std::size_t>(i);
+    acc[0] += dd[i] * (b[ui] - q[ui]);
+  })[0];
+  const double dad = bini_detail::apply(g, s, dd, q.data(), nt);
+  const double beta = dad > 0.0 && std::isfinite(dr / dad) ? dr / dad : 0.0;
+  if (beta != 0.0) {
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) z[static_cast<std::size_t>(i)] += beta * dd[i];
+  }
+  return beta;
+}
+
 }  // namespace
 
 BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
@@ -342,8 +378,25 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   } else if (options.preconditioner == BiniPreconditioner::kMultigrid) {
     mg = std::make_unique<MgSolver>(g, nt);
   }
+  // z at the start of the outer iteration: the prediction's last step and the backtracking's
+  // anchor.
+  std::vector<double> z_prev;
+  std::unique_ptr<bini_detail::Padded> step, z_padded;
+  std::vector<double> az;
+  if (options.predict_start) {
+    step = std::make_unique<bini_detail::Padded>(n);
+    z_padded = std::make_unique<bini_detail::Padded>(n);
+    az.resize(un);
+  }
+  const bool predict = options.predict_start;
+  const int max_halvings = kMaxHalvings;
   for (int it = 1; it <= options.max_outer_iterations; ++it) {
     build();
+    if (predict && !z_prev.empty()) {
+      predict_start(g, s, b, z, z_prev, *step, *z_padded, az, nt);
+    } else {
+      z_prev = z;
+    }
     int cg = 0;
     if (ic) {
       cg = ic->solve(s, b, z, options.cg_tolerance, options.max_cg_iterations);
@@ -353,7 +406,21 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       cg = solve_cg(g, s, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
     }
     result.cg_iterations += cg;
-    const double e = energy(true);
+    double e = energy(true);
+    // Backtracking (from the second iteration, whose E_{t−1} has weights from its z): an outer
+    // step that raises E is halved toward z_prev up to max_halvings times; if none lowers E the
+    // loop stays at z_prev, E does not change, and the test below stops it. The reweighting is
+    // not a descent method by itself: where it has begun to oscillate it would circle.
+    for (int h = 0; it > 1 && std::isfinite(e) && e > e_prev && h <= max_halvings; ++h) {
+      const double t = h < max_halvings ? 0.5 : 0.0;  // the last one: back to z_prev
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+      for (Index i = 0; i < n; ++i) {
+        const auto ui = static_cast<std::size_t>(i);
+        z[ui] = z_prev[ui] + t * (z[ui] - z_prev[ui]);
+      }
+      e = energy(true);
+      ++result.halvings;
+    }
     if (!std::isfinite(e)) {
       throw SolverError("integrate_bini: the energy became non-finite at outer iteration " +
                         std::to_string(it));

@@ -39,7 +39,8 @@
 // energy; it makes the relative CG tolerance independent of the distance to the camera). Each outer
 // iteration solves the normal equations of E for fixed weights (a weighted graph Laplacian on the
 // 4-neighbour pixel grid plus the λ diagonal, applied matrix-free) with preconditioned CG
-// warm-started from the last z, stopping at ‖b − A z‖ ≤ cg_tolerance · ‖b‖; then updates
+// warm-started from the last z (with predict_start, from the last z plus the last outer step
+// scaled by its Galerkin-optimal factor), stopping at ‖b − A z‖ ≤ cg_tolerance · ‖b‖; then updates
 //     w_u = sigmoid(k · ((u−)² − (u+)²)),   w_v = sigmoid(k · ((v−)² − (v+)²))
 // (sigmoid(t) = 1 / (1 + e^−t); a missing difference counts as 0) and evaluates E with the new z
 // and the new weights. It stops when |E_t − E_{t−1}| ≤ outer_tolerance · E_{t−1} (E_0 is the
@@ -110,6 +111,12 @@ struct BiniOptions {
   // two threads can be several times slower than one: each CG loop ends at a barrier that waits for
   // a descheduled thread (bench/RESULTS.md, "bini").
   int threads = 0;
+  // Start each outer iteration's CG (from the second on) at z + β d instead of z: d the last
+  // outer step, β = dᵀ(b − A z) / dᵀA d with the new weights (minimizes the A-norm error along d;
+  // two operator applications). Consecutive steps point much the same way, so CG starts closer:
+  // on Cao et al.'s owl and human 1,020 → 660 and 1,006 → 683 CG iterations at an equal or lower
+  // final energy (bench/RESULTS.md, "bini"). Off: Cao et al.'s warm start.
+  bool predict_start = true;
   // Called after each outer iteration with (iteration from 1, energy, CG iterations of it).
   std::function<void(int, double, int)> progress;
 };
@@ -134,6 +141,7 @@ struct BiniResult {
   std::vector<double> energy;  // E_0 (start) then E after each outer iteration; pixel units
   int outer_iterations = 0;
   std::int64_t cg_iterations = 0;  // total over all outer iterations
+  int halvings = 0;  // outer steps halved because they raised the energy (see integrate_bini)
   bool converged = false;
   int unknowns = 0;  // foreground pixels
 };

@@ -21,15 +21,27 @@ struct MgSolver::Impl {
   Impl(const Grid& g, int threads)
       : g_(g),
         nt_(threads),
-        grids_((g.height + 1) / 2, (g.width + 1) / 2, grid_multigrid::CoarseOptions{}) {
+        grids_((g.height + 1) / 2, (g.width + 1) / 2, coarse_options(threads)) {
     cell_.resize(static_cast<std::size_t>(g.n));
     grid_multigrid::Level& l1 = grids_.first();
-    for (Index i = 0; i < g.n; ++i) {
+    row_begin_.assign(static_cast<std::size_t>(l1.h) + 1, g.n);
+    for (Index i = g.n - 1; i >= 0; --i) {
       const int y = g.pixel[static_cast<std::size_t>(i)] / g.width;
       const int x = g.pixel[static_cast<std::size_t>(i)] % g.width;
       cell_[static_cast<std::size_t>(i)] = (y / 2) * l1.w + x / 2;
       l1.cover(y / 2, x / 2, x / 2 + 1);
+      row_begin_[static_cast<std::size_t>(y / 2)] = i;
     }
+    // Rows without a pixel begin where the next row does.
+    for (std::size_t cy = row_begin_.size() - 1; cy-- > 0;) {
+      row_begin_[cy] = std::min(row_begin_[cy], row_begin_[cy + 1]);
+    }
+  }
+
+  static grid_multigrid::CoarseOptions coarse_options(int threads) {
+    grid_multigrid::CoarseOptions o;
+    o.threads = threads;
+    return o;
   }
 
   // Builds the coarse operators from the fine system (call after the weights change): level 1
@@ -68,7 +80,14 @@ struct MgSolver::Impl {
     grid_multigrid::Level& l1 = grids_.first();
     double* b1 = l1.at(l1.b);
     std::fill(l1.b.begin(), l1.b.end(), 0.0);
-    for (Index i = 0; i < n; ++i) b1[cell[i]] += r[i] - a.at(x, i);
+    // The restriction of the residual, by level-1 rows: a cell's sum takes its pixels in index
+    // order whatever the thread count.
+    const Index* rb = row_begin_.data();
+    const int rows = l1.h;
+#pragma omp parallel for schedule(static, 8) if (n >= kParallelMin) num_threads(nt)
+    for (int cy = 0; cy < rows; ++cy) {
+      for (Index i = rb[cy]; i < rb[cy + 1]; ++i) b1[cell[i]] += r[i] - a.at(x, i);
+    }
     grids_.cycle();
     const double* e1 = l1.at(l1.x);
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
@@ -85,6 +104,7 @@ struct MgSolver::Impl {
   const Grid& g_;
   int nt_;                   // threads of the fine-level operator
   std::vector<Index> cell_;  // fine index → level-1 cell
+  std::vector<Index> row_begin_;  // first fine index of each level-1 row (h1 + 1 entries)
   grid_multigrid::CoarseGrids grids_;
 };
 

@@ -10,9 +10,15 @@ namespace e3d::grid_multigrid {
 namespace {
 
 constexpr std::size_t kCoarsestCells = 64;
+// Rows per thread chunk, interleaved: a foreground covers its rows unevenly, halves would not.
+constexpr int kRowChunk = 8;
+
+// The threads for a loop over level l's rows: one below kParallelCells cells (an OpenMP region
+// costs more than such a loop).
+int threads_for(const Level& l, int threads) { return l.n >= kParallelCells ? threads : 1; }
 
 // r = b − A x on the level's spans.
-void residual(Level& l) {
+void residual(Level& l, int nt) {
   const double* wr = l.at(l.wr);
   const double* wd = l.at(l.wd);
   const double* d = l.at(l.diag);
@@ -20,6 +26,7 @@ void residual(Level& l) {
   const double* b = l.at(l.b);
   double* r = l.at(l.r);
   const std::ptrdiff_t w = l.w;
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
   for (int y = 0; y < l.h; ++y) {
     const auto uy = static_cast<std::size_t>(y);
     const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
@@ -32,10 +39,11 @@ void residual(Level& l) {
 
 // The first damped-Jacobi sweep from x = 0 (x = ω D⁻¹ b): no zero fill, no residual pass. The
 // cells outside the spans are never written, so they stay 0.
-void smooth_from_zero(Level& l) {
+void smooth_from_zero(Level& l, int nt) {
   const double* inv = l.at(l.inv);
   const double* b = l.at(l.b);
   double* x = l.at(l.x);
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
   for (int y = 0; y < l.h; ++y) {
     const auto uy = static_cast<std::size_t>(y);
     const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
@@ -44,12 +52,13 @@ void smooth_from_zero(Level& l) {
 }
 
 // Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
-void smooth(Level& l, int sweeps) {
+void smooth(Level& l, int sweeps, int nt) {
   const double* inv = l.at(l.inv);
   const double* r = l.at(l.r);
   double* x = l.at(l.x);
   for (int k = 0; k < sweeps; ++k) {
-    residual(l);
+    residual(l, nt);
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
     for (int y = 0; y < l.h; ++y) {
       const auto uy = static_cast<std::size_t>(y);
       const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
@@ -199,10 +208,11 @@ void CoarseGrids::factor_coarsest() {
 
 void CoarseGrids::cycle(std::size_t k) {
   Level& l = levels_[k];
+  const int nt = threads_for(l, options_.threads);
   if (k + 1 == levels_.size()) {
     if (options_.coarsest == Coarsest::kJacobiSweeps) {
-      smooth_from_zero(l);
-      smooth(l, options_.coarsest_sweeps - 1);
+      smooth_from_zero(l, nt);
+      smooth(l, options_.coarsest_sweeps - 1, nt);
       return;
     }
     const double* b = l.at(l.b);
@@ -218,12 +228,13 @@ void CoarseGrids::cycle(std::size_t k) {
     }
     return;
   }
-  smooth_from_zero(l);
-  residual(l);
+  smooth_from_zero(l, nt);
+  residual(l, nt);
   Level& c = levels_[k + 1];
   // Restriction (Pᵀ): each coarse cell sums the residuals of its 2×2 fine cells.
   const double* r = l.at(l.r);
   double* cb = c.at(c.b);
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
   for (int cy = 0; cy < c.h; ++cy) {
     const auto ucy = static_cast<std::size_t>(cy);
     for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
@@ -242,6 +253,7 @@ void CoarseGrids::cycle(std::size_t k) {
   const double* inv = l.at(l.inv);
   double* x = l.at(l.x);
   const double scale = options_.coarse_scale;
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
   for (int y = 0; y < l.h; ++y) {
     const auto uy = static_cast<std::size_t>(y);
     const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
@@ -250,7 +262,7 @@ void CoarseGrids::cycle(std::size_t k) {
       if (inv[row + xx] > 0.0) x[row + xx] += scale * crow[xx / 2];
     }
   }
-  smooth(l, 1);
+  smooth(l, 1, nt);
 }
 
 }  // namespace e3d::grid_multigrid

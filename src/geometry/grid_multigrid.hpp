@@ -55,7 +55,13 @@ struct CoarseOptions {
   double coarse_scale = 1.0;  // factor on each coarse correction (the same at every level)
   Coarsest coarsest = Coarsest::kJacobiSweeps;
   int coarsest_sweeps = 40;
+  // Threads of the cycle's loops on levels of at least kParallelCells cells. Every loop writes
+  // each cell from its own inputs only (Jacobi, residual, the restriction's fixed 2×2 sums), so
+  // the result does not depend on the count.
+  int threads = 1;
 };
+
+constexpr std::size_t kParallelCells = 8192;
 
 class CoarseGrids {
  public:

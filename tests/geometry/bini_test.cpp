@@ -290,6 +290,11 @@ TEST(Bini, StepIsDetectedAndBothSidesRecovered) {
   const GBuffer gb = render_gbuffer(b.mesh, cam);
   const BiniResult r = integrate_bini(input_from(gb), options_for(cam));
   EXPECT_TRUE(r.converged);
+  // Here the plain reweighting circles (E falls to 2.963, rises to 3.47, falls again, for 150
+  // outer iterations, when started as predict_start starts it); the backtracking stops it at the
+  // bottom: from E_1 on the energy never rises.
+  for (std::size_t t = 2; t < r.energy.size(); ++t) EXPECT_LE(r.energy[t], r.energy[t - 1]) << t;
+  std::printf("step: %d halvings\n", r.halvings);
   const auto fg = to_mask(gb.foreground);
   const int edge = size / 2;  // first column of the right plane
   // Across the step the horizontal weight leaves [0.4, 0.6]: the left pixel drops its right
@@ -642,8 +647,38 @@ TEST(Bini, PreconditionersAgree) {
   }
 }
 
+// predict_start changes where each CG starts, not what the outer loop converges to: on the sphere
+// cap and a plane (without and with a prior) both starts give the same depth, an energy within
+// 1%, and the predicted one needs no more CG iterations.
+TEST(Bini, PredictedStartAgreesWithTheWarmStart) {
+  SphereFixture s;
+  for (const bool prior : {false, true}) {
+    SCOPED_TRACE(prior ? "prior" : "no prior");
+    BiniInput in = input_from(s.gb);
+    in.mask = from_mask(s.cap, s.size, s.size);
+    if (prior) in.prior_depth = s.gb.depth;
+    BiniOptions o = options_for(s.cam);
+    o.predict_start = false;
+    const BiniResult plain = integrate_bini(in, o);
+    o.predict_start = true;
+    const BiniResult predicted = integrate_bini(in, o);
+    std::printf("sphere cap (%s): plain %d outer / %lld CG, E %.6g; predicted %d / %lld, E %.6g\n",
+                prior ? "prior" : "no prior", plain.outer_iterations,
+                static_cast<long long>(plain.cg_iterations), plain.energy.back(),
+                predicted.outer_iterations, static_cast<long long>(predicted.cg_iterations),
+                predicted.energy.back());
+    EXPECT_TRUE(plain.converged);
+    EXPECT_TRUE(predicted.converged);
+    const Comparison c = compare(predicted.depth, plain.depth, s.cap, prior);
+    EXPECT_LT(c.max_error, 1e-3 * c.extent);
+    EXPECT_NEAR(predicted.energy.back(), plain.energy.back(), 0.01 * plain.energy.back());
+    EXPECT_LE(predicted.cg_iterations, plain.cg_iterations);
+  }
+}
+
 // Fixed-block reductions: the bytes do not depend on the thread count. The map (200×200 = 40,000
-// pixels) is above the size from which the loops use threads; wavy normals with a crease so that
+// pixels, 10,000 level-1 cells) is above the sizes from which the fine loops and the multigrid's
+// level 1 use threads; wavy normals with a crease so that
 // the weights move, with and without a prior.
 TEST(Bini, ThreadCountDoesNotChangeBytes) {
   const int size = 200;

@@ -78,8 +78,8 @@ enum class BiniPreconditioner {
   // Galerkin coarse operators, damped-Jacobi smoothing). 20–30× fewer CG iterations than Jacobi,
   // each 5–8× dearer: 2.4–3.5× faster overall without a prior, about the same with one
   // (bench/RESULTS.md); on Cao et al.'s owl at k = 2 only 8.5× fewer (9,918 → 1,173) and 2.2×
-  // faster: the bilateral cuts at discontinuities slow the 2×2 aggregates down. Only the
-  // fine-level operator uses OpenMP threads.
+  // faster: the bilateral cuts at discontinuities slow the 2×2 aggregates down. The fine level
+  // and the coarse levels from 8,192 cells use the OpenMP threads.
   kMultigrid,
 };
 

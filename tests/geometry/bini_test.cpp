@@ -377,6 +377,13 @@ struct SphereFixture {
       if (cap[i] && gb.normal.data()[3 * i + 2] < 0.3f) cap[i] = 0;
     }
   }
+  // The cap's normals and mask, with the rendered depth as the prior when asked.
+  [[nodiscard]] BiniInput cap_input(bool prior) const {
+    BiniInput in = input_from(gb);
+    in.mask = from_mask(cap, size, size);
+    if (prior) in.prior_depth = gb.depth;
+    return in;
+  }
 };
 
 // With λ1 large the result is the prior, whatever the normals say (here: those of a plane).
@@ -626,9 +633,7 @@ TEST(Bini, PreconditionersAgree) {
   SphereFixture s;
   for (const bool prior : {false, true}) {
     SCOPED_TRACE(prior ? "prior" : "no prior");
-    BiniInput in = input_from(s.gb);
-    in.mask = from_mask(s.cap, s.size, s.size);
-    if (prior) in.prior_depth = s.gb.depth;
+    const BiniInput in = s.cap_input(prior);
     std::vector<BiniResult> results;
     for (const auto pc : {BiniPreconditioner::kJacobi, BiniPreconditioner::kIncompleteCholesky,
                           BiniPreconditioner::kMultigrid}) {
@@ -648,15 +653,13 @@ TEST(Bini, PreconditionersAgree) {
 }
 
 // predict_start changes where each CG starts, not what the outer loop converges to: on the sphere
-// cap and a plane (without and with a prior) both starts give the same depth, an energy within
-// 1%, and the predicted one needs no more CG iterations.
+// cap (without and with a prior) both starts give the same depth, an energy within 1%, and the
+// predicted one needs no more CG iterations.
 TEST(Bini, PredictedStartAgreesWithTheWarmStart) {
   SphereFixture s;
   for (const bool prior : {false, true}) {
     SCOPED_TRACE(prior ? "prior" : "no prior");
-    BiniInput in = input_from(s.gb);
-    in.mask = from_mask(s.cap, s.size, s.size);
-    if (prior) in.prior_depth = s.gb.depth;
+    const BiniInput in = s.cap_input(prior);
     BiniOptions o = options_for(s.cam);
     o.predict_start = false;
     const BiniResult plain = integrate_bini(in, o);

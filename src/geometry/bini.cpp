@@ -388,11 +388,9 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     z_padded = std::make_unique<bini_detail::Padded>(n);
     az.resize(un);
   }
-  const bool predict = options.predict_start;
-  const int max_halvings = kMaxHalvings;
   for (int it = 1; it <= options.max_outer_iterations; ++it) {
     build();
-    if (predict && !z_prev.empty()) {
+    if (options.predict_start && !z_prev.empty()) {
       predict_start(g, s, b, z, z_prev, *step, *z_padded, az, nt);
     } else {
       z_prev = z;
@@ -408,11 +406,11 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     result.cg_iterations += cg;
     double e = energy(true);
     // Backtracking (from the second iteration, whose E_{t−1} has weights from its z): an outer
-    // step that raises E is halved toward z_prev up to max_halvings times; if none lowers E the
+    // step that raises E is halved toward z_prev up to kMaxHalvings times; if none lowers E the
     // loop stays at z_prev, E does not change, and the test below stops it. The reweighting is
     // not a descent method by itself: where it has begun to oscillate it would circle.
-    for (int h = 0; it > 1 && std::isfinite(e) && e > e_prev && h <= max_halvings; ++h) {
-      const double t = h < max_halvings ? 0.5 : 0.0;  // the last one: back to z_prev
+    for (int h = 0; it > 1 && std::isfinite(e) && e > e_prev && h <= kMaxHalvings; ++h) {
+      const double t = h < kMaxHalvings ? 0.5 : 0.0;  // the last one: back to z_prev
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
       for (Index i = 0; i < n; ++i) {
         const auto ui = static_cast<std::size_t>(i);

@@ -21,7 +21,8 @@ struct MgSolver::Impl {
   Impl(const Grid& g, int threads)
       : g_(g),
         nt_(threads),
-        grids_((g.height + 1) / 2, (g.width + 1) / 2, coarse_options(threads)) {
+        grids_((g.height + 1) / 2, (g.width + 1) / 2,
+               grid_multigrid::CoarseOptions{.threads = threads}) {
     cell_.resize(static_cast<std::size_t>(g.n));
     grid_multigrid::Level& l1 = grids_.first();
     row_begin_.assign(static_cast<std::size_t>(l1.h) + 1, g.n);
@@ -36,12 +37,6 @@ struct MgSolver::Impl {
     for (std::size_t cy = row_begin_.size() - 1; cy-- > 0;) {
       row_begin_[cy] = std::min(row_begin_[cy], row_begin_[cy + 1]);
     }
-  }
-
-  static grid_multigrid::CoarseOptions coarse_options(int threads) {
-    grid_multigrid::CoarseOptions o;
-    o.threads = threads;
-    return o;
   }
 
   // Builds the coarse operators from the fine system (call after the weights change): level 1
@@ -84,7 +79,8 @@ struct MgSolver::Impl {
     // order whatever the thread count.
     const Index* rb = row_begin_.data();
     const int rows = l1.h;
-#pragma omp parallel for schedule(static, 8) if (n >= kParallelMin) num_threads(nt)
+#pragma omp parallel for schedule(static, grid_multigrid::kRowChunk) if (n >= kParallelMin) \
+    num_threads(nt)
     for (int cy = 0; cy < rows; ++cy) {
       for (Index i = rb[cy]; i < rb[cy + 1]; ++i) b1[cell[i]] += r[i] - a.at(x, i);
     }

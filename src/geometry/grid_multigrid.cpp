@@ -10,8 +10,6 @@ namespace e3d::grid_multigrid {
 namespace {
 
 constexpr std::size_t kCoarsestCells = 64;
-// Rows per thread chunk, interleaved: a foreground covers its rows unevenly, halves would not.
-constexpr int kRowChunk = 8;
 
 // The threads for a loop over level l's rows: one below kParallelCells cells (an OpenMP region
 // costs more than such a loop).

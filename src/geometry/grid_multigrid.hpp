@@ -62,6 +62,9 @@ struct CoarseOptions {
 };
 
 constexpr std::size_t kParallelCells = 8192;
+// Rows per thread chunk, interleaved: a foreground covers its rows unevenly, halves would not
+// balance. (Also the chunk of integrate_bini's restriction to level 1.)
+constexpr int kRowChunk = 8;
 
 class CoarseGrids {
  public:

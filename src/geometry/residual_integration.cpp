@@ -75,7 +75,9 @@ class Multigrid {
         w0_(w0),
         nt_(nt),
         grids_((h0 + 1) / 2, (w0 + 1) / 2,
-               grid_multigrid::CoarseOptions{kCoarseScale, grid_multigrid::Coarsest::kCholesky}) {
+               grid_multigrid::CoarseOptions{.coarse_scale = kCoarseScale,
+                                             .coarsest = grid_multigrid::Coarsest::kCholesky,
+                                             .threads = nt}) {
     build_level1(ground);
     grids_.build();
   }

@@ -53,11 +53,12 @@ constexpr int kMaxHalvings = 3;
 // the last outer step d = z − z_prev scaled by β = dᵀ(b − A z) / dᵀA d, the factor that minimizes
 // the A-norm error of z + β d for the new system (a Galerkin step along d), so the start is never
 // farther from the new solution, in that norm, than z itself. Also sets z_prev = z (before the
-// step). d, zp and q are work vectors. Returns β (0 where dᵀA d is not positive).
+// step) and az = A z for the new z (as A z + β A d: CG then needs no operator application for its
+// first residual). d, zp and ad are work vectors. Returns β (0 where dᵀA d is not positive).
 double predict_start(const Grid& g, const System& s, const std::vector<double>& b,
                      std::vector<double>& z, std::vector<double>& z_prev,
-                     bini_detail::Padded& d, bini_detail::Padded& zp, std::vector<double>& q,
-                     int nt) {
+                     bini_detail::Padded& d, bini_detail::Padded& zp, std::vector<double>& az,
+                     std::vector<double>& ad, int nt) {
   const Index n = g.n;
   double* dd = d.data();
   double* zz = zp.data();
@@ -68,16 +69,20 @@ double predict_start(const Grid& g, const System& s, const std::vector<double>& 
     zz[i] = z[ui];
     z_prev[ui] = z[ui];
   }
-  bini_detail::apply(g, s, zz, q.data(), nt);
+  bini_detail::apply(g, s, zz, az.data(), nt);
   const double dr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
     const auto ui = static_cast<std::size_t>(i);
-    acc[0] += dd[i] * (b[ui] - q[ui]);
+    acc[0] += dd[i] * (b[ui] - az[ui]);
   })[0];
-  const double dad = bini_detail::apply(g, s, dd, q.data(), nt);
+  const double dad = bini_detail::apply(g, s, dd, ad.data(), nt);
   const double beta = dad > 0.0 && std::isfinite(dr / dad) ? dr / dad : 0.0;
   if (beta != 0.0) {
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) z[static_cast<std::size_t>(i)] += beta * dd[i];
+    for (Index i = 0; i < n; ++i) {
+      const auto ui = static_cast<std::size_t>(i);
+      z[ui] += beta * dd[i];
+      az[ui] += beta * ad[ui];
+    }
   }
   return beta;
 }
@@ -270,12 +275,10 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
 
   // ---- Weights, system, energy.
   std::vector<double> wu_w(un, 0.5), wv_w(un, 0.5);
-  s.wr.assign(un, 0.0f);
+  s.wr = bini_detail::PaddedFloat(n);
   s.gr.assign(un, 0.0);
-  s.wd.assign(un, 0.0f);
+  s.wd = bini_detail::PaddedFloat(n);
   s.gd.assign(un, 0.0);
-  s.wl.assign(un, 0.0f);
-  s.wu.assign(un, 0.0f);
   s.diag.assign(un, 0.0);
   s.inv_diag.assign(un, 0.0f);
   s.lambda_f.resize(un);
@@ -314,8 +317,6 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       const auto u = static_cast<std::size_t>(g.up[ui]);
       const double wu = g.has_up[ui] ? s.wd[u] : 0.0;
       const double gup = g.has_up[ui] ? s.gd[u] : 0.0;
-      s.wl[ui] = static_cast<float>(wl);
-      s.wu[ui] = static_cast<float>(wu);
       const double d = static_cast<double>(s.wr[ui]) + wl + s.wd[ui] + wu + s.lambda[ui];
       s.diag[ui] = d;
       s.inv_diag[ui] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;
@@ -331,38 +332,62 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   }
 
   // E(z) with the current weights; with `reweigh`, first sets pixel i's weights from z (they
-  // are read at pixel i only, so the update and the energy share one pass).
+  // are read at pixel i only, so the update and the energy share one pass). Raw pointers, taken
+  // here: exp is an opaque call, after which the loop would otherwise reload every vector's data
+  // pointer through the captured references (a third of this pass's time).
   const auto energy = [&](bool reweigh) {
     const double k = options.k;
-    return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
-      const auto ui = static_cast<std::size_t>(i);
+    const double* zz = z.data();
+    const double* szp = sz.data();
+    const double* sqp = sq.data();
+    const double* hup = hu.data();
+    const double* hvp = hv.data();
+    const double* pr = prior.data();
+    const double* lam = s.lambda.data();
+    const Index* up = g.up.data();
+    const Index* down = g.down.data();
+    const std::uint8_t* hl = g.has_left.data();
+    const std::uint8_t* hr = g.has_right.data();
+    const std::uint8_t* hu8 = g.has_up.data();
+    const std::uint8_t* hd = g.has_down.data();
+    double* wu = wu_w.data();
+    double* wv = wv_w.data();
+    return block_sums<1>(n, nt, [=](Index i, std::array<double, 1>& acc) {
+      const double zi = zz[i];
+      const double zr = zz[i + (hr[i] ? 1 : 0)];
+      const double zl = zz[i - (hl[i] ? 1 : 0)];
+      const double zd = zz[down[i]];
+      const double zu = zz[up[i]];
       if (reweigh) {
-        const double fu = g.has_right[ui] ? z[ui + 1] - z[ui] : 0.0;
-        const double bu = g.has_left[ui] ? z[ui] - z[ui - 1] : 0.0;
-        const double fv = g.has_down[ui] ? z[static_cast<std::size_t>(g.down[ui])] - z[ui] : 0.0;
-        const double bv = g.has_up[ui] ? z[ui] - z[static_cast<std::size_t>(g.up[ui])] : 0.0;
-        wu_w[ui] = sigmoid(k * sq[ui] * (bu * bu - fu * fu));
-        wv_w[ui] = sigmoid(k * sq[ui] * (bv * bv - fv * fv));
+        const double fu = hr[i] ? zr - zi : 0.0;
+        const double bu = hl[i] ? zi - zl : 0.0;
+        const double fv = hd[i] ? zd - zi : 0.0;
+        const double bv = hu8[i] ? zi - zu : 0.0;
+        wu[i] = sigmoid(k * sqp[i] * (bu * bu - fu * fu));
+        wv[i] = sigmoid(k * sqp[i] * (bv * bv - fv * fv));
       }
+      const double wui = wu[i];
+      const double wvi = wv[i];
+      const double szi = szp[i];
       double t = 0.0;
-      if (g.has_right[ui]) {
-        const double r = sz[ui] * (z[ui + 1] - z[ui]) - hu[ui];
-        t += wu_w[ui] * r * r;
+      if (hr[i]) {
+        const double r = szi * (zr - zi) - hup[i];
+        t += wui * r * r;
       }
-      if (g.has_left[ui]) {
-        const double r = sz[ui] * (z[ui] - z[ui - 1]) - hu[ui];
-        t += (1.0 - wu_w[ui]) * r * r;
+      if (hl[i]) {
+        const double r = szi * (zi - zl) - hup[i];
+        t += (1.0 - wui) * r * r;
       }
-      if (g.has_down[ui]) {
-        const double r = sz[ui] * (z[static_cast<std::size_t>(g.down[ui])] - z[ui]) - hv[ui];
-        t += wv_w[ui] * r * r;
+      if (hd[i]) {
+        const double r = szi * (zd - zi) - hvp[i];
+        t += wvi * r * r;
       }
-      if (g.has_up[ui]) {
-        const double r = sz[ui] * (z[ui] - z[static_cast<std::size_t>(g.up[ui])]) - hv[ui];
-        t += (1.0 - wv_w[ui]) * r * r;
+      if (hu8[i]) {
+        const double r = szi * (zi - zu) - hvp[i];
+        t += (1.0 - wvi) * r * r;
       }
-      const double dz = z[ui] - prior[ui];
-      acc[0] += t + s.lambda[ui] * dz * dz;
+      const double dz = zi - pr[i];
+      acc[0] += t + lam[i] * dz * dz;
     })[0];
   };
 
@@ -382,16 +407,18 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   // anchor.
   std::vector<double> z_prev;
   std::unique_ptr<bini_detail::Padded> step, z_padded;
-  std::vector<double> az;
+  std::vector<double> az, ad;  // A z for the predicted z; A d
   if (options.predict_start) {
     step = std::make_unique<bini_detail::Padded>(n);
     z_padded = std::make_unique<bini_detail::Padded>(n);
     az.resize(un);
+    ad.resize(un);
   }
   for (int it = 1; it <= options.max_outer_iterations; ++it) {
     build();
-    if (options.predict_start && !z_prev.empty()) {
-      predict_start(g, s, b, z, z_prev, *step, *z_padded, az, nt);
+    const bool predicted = options.predict_start && !z_prev.empty();
+    if (predicted) {
+      predict_start(g, s, b, z, z_prev, *step, *z_padded, az, ad, nt);
     } else {
       z_prev = z;
     }
@@ -399,7 +426,8 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     if (ic) {
       cg = ic->solve(s, b, z, options.cg_tolerance, options.max_cg_iterations);
     } else if (mg) {
-      cg = solve_cg_mg(g, s, *mg, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
+      cg = solve_cg_mg(g, s, *mg, b, z, options.cg_tolerance, options.max_cg_iterations, nt,
+                       predicted ? az.data() : nullptr);
     } else {
       cg = solve_cg(g, s, b, z, options.cg_tolerance, options.max_cg_iterations, nt);
     }

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -40,19 +41,37 @@ struct MgSolver::Impl {
   }
 
   // Builds the coarse operators from the fine system (call after the weights change): level 1
-  // sums λ over its 2×2 pixels and the fine edges that leave them.
+  // sums λ over its 2×2 pixels and the fine edges that leave them. By level-1 rows, as the
+  // restriction: each row of cells is cleared and summed from its own pixels in index order, so
+  // the sums do not depend on the thread count.
   void setup(const System& s) {
     grid_multigrid::Level& l1 = grids_.first();
-    l1.clear_operator();
     double* g1 = l1.at(l1.ground);
     double* wr1 = l1.at(l1.wr);
     double* wd1 = l1.at(l1.wd);
-    for (Index i = 0; i < g_.n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      const Index c = cell_[ui];
-      g1[c] += s.lambda[ui];
-      if (g_.has_right[ui] && cell_[ui + 1] != c) wr1[c] += s.wr[ui];
-      if (g_.has_down[ui] && cell_[static_cast<std::size_t>(g_.down[ui])] != c) wd1[c] += s.wd[ui];
+    const Index* cell = cell_.data();
+    const Index* rb = row_begin_.data();
+    const std::uint8_t* right = g_.has_right.data();
+    const std::uint8_t* down_ok = g_.has_down.data();
+    const Index* down = g_.down.data();
+    const double* lam = s.lambda.data();
+    const float* wr = s.wr.data();
+    const float* wd = s.wd.data();
+    const int rows = l1.h;
+    const std::ptrdiff_t w1 = l1.w;
+#pragma omp parallel for schedule(static, grid_multigrid::kRowChunk) if (g_.n >= kParallelMin) \
+    num_threads(nt_)
+    for (int cy = 0; cy < rows; ++cy) {
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(cy) * w1;
+      std::fill(g1 + row, g1 + row + w1, 0.0);
+      std::fill(wr1 + row, wr1 + row + w1, 0.0);
+      std::fill(wd1 + row, wd1 + row + w1, 0.0);
+      for (Index i = rb[cy]; i < rb[cy + 1]; ++i) {
+        const Index c = cell[i];
+        g1[c] += lam[i];
+        if (right[i] && cell[i + 1] != c) wr1[c] += wr[i];
+        if (down_ok[i] && cell[down[i]] != c) wd1[c] += wd[i];
+      }
     }
     grids_.build();
   }
@@ -115,9 +134,9 @@ double MgSolver::precondition(const System& s, const double* r, double* z, Padde
 
 // CG preconditioned with the multigrid V-cycle. Same stopping rule as solve_cg.
 int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
-                std::vector<double>& x, double tol, int max_iterations, int nt) {
+                std::vector<double>& x, double tol, int max_iterations, int nt,
+                const double* ax) {
   const Index n = g.n;
-  const auto un = static_cast<std::size_t>(n);
   mg.setup(s);
   CgWork& cw = mg.work();
   Padded& p = cw.p;
@@ -126,24 +145,35 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   std::vector<double>& r = cw.r;
   std::vector<double>& q = cw.q;
   std::vector<double>& zv = cw.zv;
-  std::copy(x.begin(), x.end(), xp.data());
-  apply(g, s, xp.data(), q.data(), nt);
-  double bb = 0.0;
-  double rr = 0.0;
-  for (std::size_t i = 0; i < un; ++i) {
-    r[i] = b[i] - q[i];
-    bb += b[i] * b[i];
-    rr += r[i] * r[i];
+  if (ax == nullptr) {
+    double* xpd = xp.data();
+    const double* x0 = x.data();
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) xpd[i] = x0[i];
+    apply(g, s, xpd, q.data(), nt);
+    ax = q.data();
   }
+  const auto start = block_sums<2>(n, nt, [&](Index i, std::array<double, 2>& acc) {
+    const auto ui = static_cast<std::size_t>(i);
+    r[ui] = b[ui] - ax[i];
+    acc[0] += b[ui] * b[ui];
+    acc[1] += r[ui] * r[ui];
+  });
+  const double bb = start[0];
+  double rr = start[1];
   if (!std::isfinite(rr) || !std::isfinite(bb)) {
     throw SolverError("integrate_bini: CG met non-finite values in the right-hand side or start");
   }
   const double threshold = tol * tol * bb;
   if (rr <= threshold) return 0;
   double rz = mg.precondition(s, r.data(), zv.data(), work, false);
-  std::copy(zv.begin(), zv.end(), p.data());
   int it = 0;
   double* pp = p.data();
+  {
+    const double* z0 = zv.data();
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index i = 0; i < n; ++i) pp[i] = z0[i];
+  }
   double* xd = x.data();
   double* rd = r.data();
   const double* qd = q.data();

@@ -48,7 +48,10 @@ class MgSolver {
 
 // CG preconditioned with the multigrid V-cycle, from the given x, stopping at
 // ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s).
+// ax, when given, is A x for the given x (n values), so that the first residual needs no
+// operator application.
 int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
-                std::vector<double>& x, double tol, int max_iterations, int nt);
+                std::vector<double>& x, double tol, int max_iterations, int nt,
+                const double* ax = nullptr);
 
 }  // namespace e3d::bini_detail

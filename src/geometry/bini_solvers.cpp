@@ -103,8 +103,8 @@ int IcSolver::solve(const System& s, const std::vector<double>& b, std::vector<d
   std::size_t k = 0;
   for (Index i = 0; i < g_.n; ++i) {
     const auto ui = static_cast<std::size_t>(i);
-    if (g_.has_up[ui]) v[k++] = -s.wu[ui];
-    if (g_.has_left[ui]) v[k++] = -s.wl[ui];
+    if (g_.has_up[ui]) v[k++] = -s.wd[static_cast<std::size_t>(g_.up[ui])];
+    if (g_.has_left[ui]) v[k++] = -s.wr[ui - 1];
     v[k++] = s.diag[ui];
     if (g_.has_right[ui]) v[k++] = -s.wr[ui];
     if (g_.has_down[ui]) v[k++] = -s.wd[ui];

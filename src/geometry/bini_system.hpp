@@ -64,15 +64,27 @@ struct Padded {
   [[nodiscard]] const double* data() const { return storage.data() + 1; }
 };
 
+// Padded single-precision vector: data()[-1] exists and stays 0, so that a pixel's left edge
+// weight is wr[i − 1] without a branch (0 where i has no left neighbour: then i − 1, if it
+// exists, has no right neighbour either).
+struct PaddedFloat {
+  std::vector<float> storage;
+  PaddedFloat() = default;
+  explicit PaddedFloat(Index n) : storage(static_cast<std::size_t>(n) + 1, 0.0f) {}
+  float* data() { return storage.data() + 1; }
+  [[nodiscard]] const float* data() const { return storage.data() + 1; }
+  float& operator[](std::size_t i) { return storage[i + 1]; }
+  const float& operator[](std::size_t i) const { return storage[i + 1]; }
+};
+
 // The matrix entries are stored in single precision: the CG loops are bound by memory traffic,
 // and rounding the weights (sigmoids in (0, 1)) to 24 bits changes the system by ~1e−7 relative,
 // far below the 1e−3 CG tolerance. Vectors, targets and the energy stay in double.
 struct System {
   // Edge to the right neighbour and to the one below: weight (and, in gr/gd, weighted target).
-  std::vector<float> wr, wd;
+  // A pixel's left and up edges are its neighbours' right and down ones: wr[i − 1], wd[up[i]].
+  PaddedFloat wr, wd;
   std::vector<double> gr, gd;
-  // Copies of the left and up edge weights of each pixel (wl[i] = wr[i − 1], wu[i] = wd[up[i]]).
-  std::vector<float> wl, wu;
   std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
   std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
   std::vector<float> lambda_f;       // λ for the matrix-free operator
@@ -81,29 +93,26 @@ struct System {
 // q = A p, returns p · q. Written as Σ_j w_ij (p_i − p_j) + λ_i p_i rather than with a stored
 // diagonal, so that A keeps the graph Laplacian's exact null space (constants, where λ = 0) with
 // single-precision weights: a rounded diagonal could make A slightly indefinite.
+// The left and up weights are read where they are stored, as wr[i − 1] and wd[up[i]]: the first
+// is the same stream as wr[i], the second a row behind, in cache (copies of them cost 8 bytes a
+// pixel in each of the three stencil passes of a CG iteration, which are bound by memory traffic).
+// Where i has no up neighbour, up[i] = i and the term is wd[i] · (p_i − p_i) = 0.
 // Raw pointers to the operator's arrays, so that the stencil loops do not reload them through the
 // vectors (the compiler cannot rule out that the written vector aliases them).
 struct Stencil {
   const float* wr;
-  const float* wl;
   const float* wd;
-  const float* wu;
   const float* lam;
   const Index* up;
   const Index* down;
   Stencil(const Grid& g, const System& s)
-      : wr(s.wr.data()),
-        wl(s.wl.data()),
-        wd(s.wd.data()),
-        wu(s.wu.data()),
-        lam(s.lambda_f.data()),
-        up(g.up.data()),
-        down(g.down.data()) {}
+      : wr(s.wr.data()), wd(s.wd.data()), lam(s.lambda_f.data()), up(g.up.data()), down(g.down.data()) {}
   // (A p)_i.
   [[nodiscard]] double at(const double* p, Index i) const {
     const double pi = p[i];
-    return static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wl[i] * (pi - p[i - 1]) +
-           wd[i] * (pi - p[down[i]]) + wu[i] * (pi - p[up[i]]);
+    const Index u = up[i];
+    return static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wr[i - 1] * (pi - p[i - 1]) +
+           wd[i] * (pi - p[down[i]]) + wd[u] * (pi - p[u]);
   }
 };
 

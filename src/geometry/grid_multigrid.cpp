@@ -69,13 +69,14 @@ void smooth(Level& l, int sweeps, int nt) {
 // The Galerkin operator of c from f: per coarse cell the ground of its (up to) 4 fine cells, the
 // right edges of its right column and the down edges of its bottom row (the edges that leave the
 // aggregate; those inside it cancel).
-void build_coarse(const Level& f, Level& c) {
+void build_coarse(const Level& f, Level& c, int nt) {
   const double* fg = f.at(f.ground);
   const double* fwr = f.at(f.wr);
   const double* fwd = f.at(f.wd);
   double* cg = c.at(c.ground);
   double* cwr = c.at(c.wr);
   double* cwd = c.at(c.wd);
+#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
   for (int cy = 0; cy < c.h; ++cy) {
     for (int cx = 0; cx < c.w; ++cx) {
       const int y0 = 2 * cy;
@@ -115,13 +116,14 @@ void build_coarse(const Level& f, Level& c) {
 }
 
 // Diagonal (Σ edge weights + ground) and its inverse (0 on empty cells).
-void finish(Level& l) {
+void finish(Level& l, int nt) {
   const double* wr = l.at(l.wr);
   const double* wd = l.at(l.wd);
   const double* g = l.at(l.ground);
   double* d = l.at(l.diag);
   double* inv = l.at(l.inv);
   const auto cells = static_cast<std::ptrdiff_t>(l.n);
+#pragma omp parallel for schedule(static) num_threads(nt) if (nt > 1)
   for (std::ptrdiff_t i = 0; i < cells; ++i) {
     const double v = wr[i] + wd[i] + g[i] + wr[i - 1] + wd[i - l.w];
     d[i] = v;
@@ -166,8 +168,11 @@ CoarseGrids::CoarseGrids(int h1, int w1, const CoarseOptions& options) : options
 }
 
 void CoarseGrids::build() {
-  for (std::size_t k = 1; k < levels_.size(); ++k) build_coarse(levels_[k - 1], levels_[k]);
-  for (Level& l : levels_) finish(l);
+  // Each cell from its own inputs: the same bytes whatever the thread count.
+  for (std::size_t k = 1; k < levels_.size(); ++k) {
+    build_coarse(levels_[k - 1], levels_[k], threads_for(levels_[k - 1], options_.threads));
+  }
+  for (Level& l : levels_) finish(l, threads_for(l, options_.threads));
   if (options_.coarsest == Coarsest::kCholesky) factor_coarsest();
 }
 

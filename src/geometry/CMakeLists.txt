@@ -20,6 +20,7 @@ target_sources(elevate3d_geometry PRIVATE
   bini.cpp
   bini_multigrid.cpp
   bini_solvers.cpp
+  bini_system.cpp
 )
 target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)
 # Fusion by screened Poisson (DESIGN.md section 6): Open3D's reconstruction, Embree-backed

@@ -175,6 +175,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     g.up[ui] = u >= 0 ? u : i;
     g.down[ui] = d >= 0 ? d : i;
   }
+  bini_detail::build_segments(g);
   g.component.assign(un, -1);
   Index components = 0;
   {
@@ -278,6 +279,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   s.wr = bini_detail::PaddedFloat(n);
   s.gr.assign(un, 0.0);
   s.wd = bini_detail::PaddedFloat(n);
+  s.wu.assign(un, 0.0f);
   s.gd.assign(un, 0.0);
   s.diag.assign(un, 0.0);
   s.inv_diag.assign(un, 0.0f);
@@ -317,6 +319,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
       const auto u = static_cast<std::size_t>(g.up[ui]);
       const double wu = g.has_up[ui] ? s.wd[u] : 0.0;
       const double gup = g.has_up[ui] ? s.gd[u] : 0.0;
+      s.wu[ui] = static_cast<float>(wu);
       const double d = static_cast<double>(s.wr[ui]) + wl + s.wd[ui] + wu + s.lambda[ui];
       s.diag[ui] = d;
       s.inv_diag[ui] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;

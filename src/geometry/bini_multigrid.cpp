@@ -38,6 +38,14 @@ struct MgSolver::Impl {
     for (std::size_t cy = row_begin_.size() - 1; cy-- > 0;) {
       row_begin_[cy] = std::min(row_begin_[cy], row_begin_[cy + 1]);
     }
+    row_segment_.resize(row_begin_.size());
+    Index widest = 0;
+    for (std::size_t cy = 0; cy < row_begin_.size(); ++cy) {
+      row_segment_[cy] = segment_of(g, row_begin_[cy]);
+      if (cy + 1 < row_begin_.size()) widest = std::max(widest, row_begin_[cy + 1] - row_begin_[cy]);
+    }
+    scratch_.assign(static_cast<std::size_t>(std::max(1, threads)),
+                    std::vector<double>(static_cast<std::size_t>(widest)));
   }
 
   // Builds the coarse operators from the fine system (call after the weights change): level 1
@@ -83,7 +91,6 @@ struct MgSolver::Impl {
   double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed) {
     const Index n = g_.n;
     const float* inv = s.inv_diag.data();
-    const Stencil a(g_, s);
     const Index* cell = cell_.data();
     const int nt = nt_;
     double* x = work.data();
@@ -95,23 +102,30 @@ struct MgSolver::Impl {
     double* b1 = l1.at(l1.b);
     std::fill(l1.b.begin(), l1.b.end(), 0.0);
     // The restriction of the residual, by level-1 rows: a cell's sum takes its pixels in index
-    // order whatever the thread count.
+    // order whatever the thread count. Each thread computes its rows' A x into its own scratch.
     const Index* rb = row_begin_.data();
+    const std::size_t* rs = row_segment_.data();
     const int rows = l1.h;
-#pragma omp parallel for schedule(static, grid_multigrid::kRowChunk) if (n >= kParallelMin) \
-    num_threads(nt)
-    for (int cy = 0; cy < rows; ++cy) {
-      for (Index i = rb[cy]; i < rb[cy + 1]; ++i) b1[cell[i]] += r[i] - a.at(x, i);
+#pragma omp parallel if (n >= kParallelMin) num_threads(nt)
+    {
+      double* ax = scratch_[static_cast<std::size_t>(omp_get_thread_num())].data();
+#pragma omp for schedule(static, grid_multigrid::kRowChunk)
+      for (int cy = 0; cy < rows; ++cy) {
+        const Index begin = rb[cy];
+        const Index end = rb[cy + 1];
+        stencil(g_, s, x, ax, begin, end, rs[cy]);
+        for (Index i = begin; i < end; ++i) b1[cell[i]] += r[i] - ax[i - begin];
+      }
     }
     grids_.cycle();
     const double* e1 = l1.at(l1.x);
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) x[i] += e1[cell[i]];
-    return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
-      const double zi = x[i] + kOmega * inv[i] * (r[i] - a.at(x, i));
-      z[i] = zi;
-      acc[0] += r[i] * zi;
-    })[0];
+    return block_sums_ranged<1>(
+        n, nt, [&](Index begin, Index end, double* ax, std::array<double, 1>& acc) {
+          stencil(g_, s, x, ax, begin, end, segment_of(g_, begin));
+          acc[0] = smooth_span(x, r, inv, ax, z, kOmega, begin, end);
+        })[0];
   }
 
   static constexpr double kOmega = MgSolver::kOmega;
@@ -120,6 +134,8 @@ struct MgSolver::Impl {
   int nt_;                   // threads of the fine-level operator
   std::vector<Index> cell_;  // fine index → level-1 cell
   std::vector<Index> row_begin_;  // first fine index of each level-1 row (h1 + 1 entries)
+  std::vector<std::size_t> row_segment_;        // the segment that holds each row_begin_
+  std::vector<std::vector<double>> scratch_;  // per thread: A x of one level-1 row's pixels
   grid_multigrid::CoarseGrids grids_;
 };
 
@@ -190,11 +206,8 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
     // With the V-cycle's pre-smoothing of the new r (one pass fewer; wasted on the last
     // iteration only).
     double* w0 = work.data();
-    rr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
-      xd[i] += alpha * pp[i];
-      rd[i] -= alpha * qd[i];
-      acc[0] += rd[i] * rd[i];
-      w0[i] = MgSolver::kOmega * inv[i] * rd[i];
+    rr = block_sums_ranged<1>(n, nt, [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
+      acc[0] = cg_update_span(xd, pp, rd, qd, inv, w0, alpha, MgSolver::kOmega, begin, end);
     })[0];
     ++it;
     if (!std::isfinite(rr)) {

@@ -17,10 +17,32 @@ using Index = std::int32_t;
 // than the loop, badly so when the cores are shared with other work (spinning threads).
 constexpr Index kParallelMin = 32768;
 
-// Reductions sum fixed blocks of this many elements, each in index order, then the block sums in
-// block order: the result does not depend on the thread count (an OpenMP reduction's does), so 1
-// and N threads give the same bytes.
+// Reductions sum fixed blocks of this many elements, then the block sums in block order; inside
+// a block, four interleaved lanes (element i into lane (i − block start) mod 4), combined as
+// (l0 + l1) + (l2 + l3). The result does not depend on the thread count (an OpenMP reduction's
+// does), so 1 and N threads give the same bytes; the four lanes are four independent chains of
+// additions (one chain waits an addition's latency per element: at 512² that was a quarter of a
+// CG iteration's time).
 constexpr Index kBlock = 4096;
+
+// The K sums over [begin, end) of what body(i, acc) adds to acc[0..K), in four lanes (above).
+template <int K, typename F>
+std::array<double, K> sum_lanes(Index begin, Index end, F&& body) {
+  std::array<double, K> l0{}, l1{}, l2{}, l3{};
+  Index i = begin;
+  for (; i + 4 <= end; i += 4) {
+    body(i, l0);
+    body(i + 1, l1);
+    body(i + 2, l2);
+    body(i + 3, l3);
+  }
+  if (i < end) body(i++, l0);
+  if (i < end) body(i++, l1);
+  if (i < end) body(i++, l2);
+  std::array<double, K> acc{};
+  for (std::size_t j = 0; j < static_cast<std::size_t>(K); ++j) acc[j] = (l0[j] + l1[j]) + (l2[j] + l3[j]);
+  return acc;
+}
 
 // The K sums Σ_i of what body(i, acc) adds to acc[0..K) over i in [0, n), in fixed blocks. body
 // may also write element i of other arrays (the loops fuse an update with its dot products).
@@ -30,10 +52,7 @@ std::array<double, K> block_sums(Index n, int nt, F&& body) {
   std::vector<std::array<double, K>> part(static_cast<std::size_t>(blocks));
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
   for (Index k = 0; k < blocks; ++k) {
-    std::array<double, K> acc{};
-    const Index end = std::min(n, (k + 1) * kBlock);
-    for (Index i = k * kBlock; i < end; ++i) body(i, acc);
-    part[static_cast<std::size_t>(k)] = acc;
+    part[static_cast<std::size_t>(k)] = sum_lanes<K>(k * kBlock, std::min(n, (k + 1) * kBlock), body);
   }
   std::array<double, K> total{};
   for (const auto& a : part) {
@@ -46,6 +65,19 @@ std::array<double, K> block_sums(Index n, int nt, F&& body) {
 // The pixel-grid system: foreground pixels in row-major order, index i. Left and right
 // neighbours are i − 1 and i + 1 when present (vectors are padded by one element at each end so
 // that the stencil needs no branch); up and down are explicit (self when missing, with weight 0).
+//
+// For the operator's stencil the pixels are also cut into segments, maximal index ranges over
+// which the up and down neighbours lie at constant offsets (up = i − up_offset, down = i +
+// down_offset; a missing neighbour fits any offset, its weight is 0). Inside a segment the
+// stencil reads five contiguous streams and vectorizes; on Cao et al.'s owl and human 512² maps
+// a segment holds 275 and 89 pixels on average.
+struct Segment {
+  Index begin = 0;
+  Index end = 0;
+  Index up_offset = 0;
+  Index down_offset = 0;
+};
+
 struct Grid {
   int height = 0;
   int width = 0;
@@ -54,7 +86,56 @@ struct Grid {
   std::vector<Index> up, down;
   std::vector<std::uint8_t> has_left, has_right, has_up, has_down;
   std::vector<Index> component;  // 4-connected component label
+  std::vector<Segment> segments;  // cover [0, n) in order
 };
+
+// Cuts [0, n) into Grid::segments (after up, down and has_up, has_down are set). Greedy: a pixel
+// joins the current segment when its present neighbours agree with the segment's offsets, or
+// fix an offset the segment has not fixed yet; every offset keeps each pixel's neighbour index
+// inside [0, n) (a missing neighbour's too: its weight is 0, but its value is read).
+inline void build_segments(Grid& g) {
+  g.segments.clear();
+  const Index n = g.n;
+  Segment cur;
+  bool up_set = false;
+  bool down_set = false;
+  const auto close = [&](Index end) {
+    cur.end = end;
+    if (!up_set) cur.up_offset = 0;
+    if (!down_set) cur.down_offset = 0;
+    g.segments.push_back(cur);
+  };
+  for (Index i = 0; i < n; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    const bool hu = g.has_up[ui] != 0;
+    const bool hd = g.has_down[ui] != 0;
+    const Index ou = i - g.up[ui];
+    const Index od = g.down[ui] - i;
+    if (i > 0) {
+      // A new up offset must keep j − ou ≥ 0 for the pixels j from cur.begin; a fixed down offset
+      // j + od < n for this pixel (for the earlier ones, j + od < i + od = down[i] < n).
+      const bool up_ok = up_set ? (!hu || ou == cur.up_offset) : (!hu || cur.begin - ou >= 0);
+      const bool down_ok =
+          down_set ? (!hd || od == cur.down_offset) && i + cur.down_offset < n : true;
+      if (up_ok && down_ok) {
+        if (!up_set && hu) {
+          cur.up_offset = ou;
+          up_set = true;
+        }
+        if (!down_set && hd) {
+          cur.down_offset = od;
+          down_set = true;
+        }
+        continue;
+      }
+      close(i);
+    }
+    cur = Segment{i, i, hu ? ou : 0, hd ? od : 0};
+    up_set = hu;
+    down_set = hd;
+  }
+  if (n > 0) close(n);
+}
 
 // Padded vector: data()[-1] and data()[n] exist and stay 0.
 struct Padded {
@@ -84,46 +165,74 @@ struct System {
   // Edge to the right neighbour and to the one below: weight (and, in gr/gd, weighted target).
   // A pixel's left and up edges are its neighbours' right and down ones: wr[i − 1], wd[up[i]].
   PaddedFloat wr, wd;
+  // The up weight again, per pixel (wd[up[i]], 0 where i has no up neighbour): inside a segment
+  // the up neighbour's value is read at a constant offset, and a missing one must weigh 0.
+  std::vector<float> wu;
   std::vector<double> gr, gd;
   std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
   std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
   std::vector<float> lambda_f;       // λ for the matrix-free operator
 };
 
-// q = A p, returns p · q. Written as Σ_j w_ij (p_i − p_j) + λ_i p_i rather than with a stored
-// diagonal, so that A keeps the graph Laplacian's exact null space (constants, where λ = 0) with
-// single-precision weights: a rounded diagonal could make A slightly indefinite.
-// The left and up weights are read where they are stored, as wr[i − 1] and wd[up[i]]: the first
-// is the same stream as wr[i], the second a row behind, in cache (copies of them cost 8 bytes a
-// pixel in each of the three stencil passes of a CG iteration, which are bound by memory traffic).
-// Where i has no up neighbour, up[i] = i and the term is wd[i] · (p_i − p_i) = 0.
-// Raw pointers to the operator's arrays, so that the stencil loops do not reload them through the
-// vectors (the compiler cannot rule out that the written vector aliases them).
-struct Stencil {
-  const float* wr;
-  const float* wd;
-  const float* lam;
-  const Index* up;
-  const Index* down;
-  Stencil(const Grid& g, const System& s)
-      : wr(s.wr.data()), wd(s.wd.data()), lam(s.lambda_f.data()), up(g.up.data()), down(g.down.data()) {}
-  // (A p)_i.
-  [[nodiscard]] double at(const double* p, Index i) const {
-    const double pi = p[i];
-    const Index u = up[i];
-    return static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wr[i - 1] * (pi - p[i - 1]) +
-           wd[i] * (pi - p[down[i]]) + wd[u] * (pi - p[u]);
-  }
-};
+// (A p)_i for i in [begin, end), written to out[i − begin]. Written as Σ_j w_ij (p_i − p_j) +
+// λ_i p_i rather than with a stored diagonal, so that A keeps the graph Laplacian's exact null
+// space (constants, where λ = 0) with single-precision weights: a rounded diagonal could make A
+// slightly indefinite. A pixel's left weight is read where it is stored, wr[i − 1] (the same
+// stream as wr[i]; 0 where i has no left neighbour). p must be padded (p[−1], p[n] exist) and
+// finite. `first` is the segment that holds begin (see segment_of).
+void stencil(const Grid& g, const System& s, const double* p, double* out, Index begin, Index end,
+             std::size_t first);
 
+// Kernels of the CG loops over [begin, end), each returning its sum in sum_lanes' order (the same
+// bytes as a sum_lanes loop over the same terms):
+// Σ a_i b_i.
+double dot_span(const double* a, const double* b, Index begin, Index end);
+// x += α p, r −= α q, w0 = ω D⁻¹ r (the V-cycle's pre-smoothing of the new r); returns Σ r_i².
+double cg_update_span(double* x, const double* p, double* r, const double* q, const float* inv,
+                      double* w0, double alpha, double omega, Index begin, Index end);
+// z = x + ω D⁻¹ (r − A x) with ax[i − begin] = (A x)_i; returns Σ r_i z_i.
+double smooth_span(const double* x, const double* r, const float* inv, const double* ax, double* z,
+                   double omega, Index begin, Index end);
+
+// The index of the segment that holds pixel i.
+inline std::size_t segment_of(const Grid& g, Index i) {
+  const auto it = std::upper_bound(g.segments.begin(), g.segments.end(), i,
+                                   [](Index v, const Segment& seg) { return v < seg.end; });
+  return static_cast<std::size_t>(it - g.segments.begin());
+}
+
+// The K sums over fixed blocks as block_sums, but body(begin, end, scratch, acc) gets a whole
+// block [begin, end) (at most kBlock pixels) and a scratch array of kBlock values, and sets acc
+// to the block's sums (with sum_lanes, for the same order as block_sums).
+template <int K, typename F>
+std::array<double, K> block_sums_ranged(Index n, int nt, F&& body) {
+  const Index blocks = (n + kBlock - 1) / kBlock;
+  std::vector<std::array<double, K>> part(static_cast<std::size_t>(blocks));
+#pragma omp parallel if (n >= kParallelMin) num_threads(nt)
+  {
+    std::vector<double> scratch(static_cast<std::size_t>(kBlock));
+#pragma omp for schedule(static)
+    for (Index k = 0; k < blocks; ++k) {
+      std::array<double, K> acc{};
+      body(k * kBlock, std::min(n, (k + 1) * kBlock), scratch.data(), acc);
+      part[static_cast<std::size_t>(k)] = acc;
+    }
+  }
+  std::array<double, K> total{};
+  for (const auto& a : part) {
+    for (int j = 0; j < K; ++j)
+      total[static_cast<std::size_t>(j)] += a[static_cast<std::size_t>(j)];
+  }
+  return total;
+}
+
+// q = A p, returns p · q.
 inline double apply(const Grid& g, const System& s, const double* p, double* q, int nt) {
-  const Index n = g.n;
-  const Stencil a(g, s);
-  return block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
-    const double v = a.at(p, i);
-    q[i] = v;
-    acc[0] += p[i] * v;
-  })[0];
+  return block_sums_ranged<1>(
+      g.n, nt, [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
+        stencil(g, s, p, q + begin, begin, end, segment_of(g, begin));
+        acc[0] = dot_span(p, q, begin, end);
+      })[0];
 }
 
 }  // namespace e3d::bini_detail

@@ -15,6 +15,18 @@ constexpr std::size_t kCoarsestCells = 64;
 // costs more than such a loop).
 int threads_for(const Level& l, int threads) { return l.n >= kParallelCells ? threads : 1; }
 
+// r = b − A x on the cells [begin, end) of one row (w: the row stride). Built for AVX2 and for
+// the baseline, picked at load time (without FMA both round alike: the same bytes); a function of
+// its own because the OpenMP loop bodies below are outlined and would not be cloned.
+__attribute__((target_clones("avx2", "default"))) void residual_span(
+    const double* wr, const double* wd, const double* d, const double* x, const double* b,
+    double* r, std::ptrdiff_t w, std::ptrdiff_t begin, std::ptrdiff_t end) {
+  for (std::ptrdiff_t i = begin; i < end; ++i) {
+    r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
+                   wd[i - w] * x[i - w]);
+  }
+}
+
 // r = b − A x on the level's spans.
 void residual(Level& l, int nt) {
   const double* wr = l.at(l.wr);
@@ -28,10 +40,7 @@ void residual(Level& l, int nt) {
   for (int y = 0; y < l.h; ++y) {
     const auto uy = static_cast<std::size_t>(y);
     const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
-    for (std::ptrdiff_t i = row + l.lo[uy]; i < row + l.hi[uy]; ++i) {
-      r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
-                     wd[i - w] * x[i - w]);
-    }
+    residual_span(wr, wd, d, x, b, r, w, row + l.lo[uy], row + l.hi[uy]);
   }
 }
 

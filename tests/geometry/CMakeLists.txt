@@ -6,8 +6,8 @@ e3d_add_test(test_geometry_normals
   unproject_test.cpp
   LIBS elevate3d_geometry elevate3d_render)
 e3d_add_test(test_bini
-  SOURCES bini_test.cpp
-  LIBS elevate3d_geometry elevate3d_render)
+  SOURCES bini_test.cpp bini_stencil_test.cpp
+  LIBS elevate3d_geometry elevate3d_render OpenMP::OpenMP_CXX)
 e3d_add_test(test_fusion
   SOURCES fusion_test.cpp
   LIBS elevate3d_geometry elevate3d_render elevate3d_io)

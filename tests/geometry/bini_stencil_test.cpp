@@ -1,0 +1,234 @@
+// The internals of integrate_bini's operator (geometry/bini_system.hpp): the segments that let
+// the stencil read its up and down neighbours at constant offsets, and the vectorized kernels,
+// each checked against a plain per-pixel computation of the same quantity.
+#include "geometry/bini_system.hpp"
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <random>
+#include <vector>
+
+namespace e3d::bini_detail {
+namespace {
+
+// The pixel grid of a mask, as integrate_bini builds it (foreground in row-major order; a
+// missing up or down neighbour is the pixel itself), with its segments.
+Grid grid_of(const std::vector<int>& mask, int height, int width) {
+  Grid g;
+  g.height = height;
+  g.width = width;
+  std::vector<Index> index_of(mask.size(), -1);
+  for (std::size_t p = 0; p < mask.size(); ++p) {
+    if (mask[p] != 0) {
+      index_of[p] = static_cast<Index>(g.pixel.size());
+      g.pixel.push_back(static_cast<Index>(p));
+    }
+  }
+  g.n = static_cast<Index>(g.pixel.size());
+  const auto un = static_cast<std::size_t>(g.n);
+  g.up.resize(un);
+  g.down.resize(un);
+  g.has_left.resize(un);
+  g.has_right.resize(un);
+  g.has_up.resize(un);
+  g.has_down.resize(un);
+  for (std::size_t i = 0; i < un; ++i) {
+    const int y = g.pixel[i] / width;
+    const int x = g.pixel[i] % width;
+    const auto at = [&](int yy, int xx) { return index_of[static_cast<std::size_t>(yy * width + xx)]; };
+    g.has_left[i] = x > 0 && at(y, x - 1) >= 0;
+    g.has_right[i] = x + 1 < width && at(y, x + 1) >= 0;
+    const Index u = y > 0 ? at(y - 1, x) : -1;
+    const Index d = y + 1 < height ? at(y + 1, x) : -1;
+    g.has_up[i] = u >= 0;
+    g.has_down[i] = d >= 0;
+    g.up[i] = u >= 0 ? u : static_cast<Index>(i);
+    g.down[i] = d >= 0 ? d : static_cast<Index>(i);
+  }
+  build_segments(g);
+  return g;
+}
+
+// Random positive weights on the grid's edges (0 where an edge is missing), λ on some pixels.
+System system_of(const Grid& g, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> weight(0.05f, 1.0f);
+  const auto un = static_cast<std::size_t>(g.n);
+  System s;
+  s.wr = PaddedFloat(g.n);
+  s.wd = PaddedFloat(g.n);
+  s.wu.assign(un, 0.0f);
+  s.lambda_f.assign(un, 0.0f);
+  for (std::size_t i = 0; i < un; ++i) {
+    if (g.has_right[i]) s.wr[i] = weight(rng);
+    if (g.has_down[i]) s.wd[i] = weight(rng);
+    if (i % 7 == 0) s.lambda_f[i] = weight(rng);
+  }
+  for (std::size_t i = 0; i < un; ++i) {
+    if (g.has_up[i]) s.wu[i] = s.wd[static_cast<std::size_t>(g.up[i])];
+  }
+  return s;
+}
+
+// (A p)_i by the explicit neighbour lists, in the stencil's order of terms.
+double reference_at(const Grid& g, const System& s, const double* p, Index i) {
+  const auto ui = static_cast<std::size_t>(i);
+  const double pi = p[i];
+  const double wl = g.has_left[ui] ? s.wr[ui - 1] : 0.0f;
+  const double wu = g.has_up[ui] ? s.wd[static_cast<std::size_t>(g.up[ui])] : 0.0f;
+  return static_cast<double>(s.lambda_f[ui]) * pi + s.wr[ui] * (pi - p[i + 1]) +
+         static_cast<float>(wl) * (pi - p[i - 1]) + s.wd[ui] * (pi - p[g.down[ui]]) +
+         static_cast<float>(wu) * (pi - p[g.up[ui]]);
+}
+
+struct MaskCase {
+  const char* name;
+  int height;
+  int width;
+  std::vector<int> mask;
+};
+
+std::vector<MaskCase> masks() {
+  std::vector<MaskCase> cases;
+  std::mt19937 rng(7);
+  for (const double density : {0.3, 0.7, 0.95}) {
+    MaskCase c{"random", 37, 53, std::vector<int>(37 * 53)};
+    std::bernoulli_distribution on(density);
+    for (int& v : c.mask) v = on(rng) ? 1 : 0;
+    cases.push_back(c);
+  }
+  MaskCase checker{"checkerboard", 16, 17, std::vector<int>(16 * 17)};
+  for (int y = 0; y < 16; ++y) {
+    for (int x = 0; x < 17; ++x) checker.mask[static_cast<std::size_t>(y * 17 + x)] = (x + y) % 2;
+  }
+  cases.push_back(checker);
+  cases.push_back({"full", 20, 31, std::vector<int>(20 * 31, 1)});
+  cases.push_back({"one row", 1, 40, std::vector<int>(40, 1)});
+  cases.push_back({"one column", 40, 1, std::vector<int>(40, 1)});
+  cases.push_back({"one pixel", 1, 1, std::vector<int>(1, 1)});
+  // A disc with a hole: the offsets change at every row (the rows have different lengths).
+  MaskCase disc{"disc with a hole", 41, 41, std::vector<int>(41 * 41)};
+  for (int y = 0; y < 41; ++y) {
+    for (int x = 0; x < 41; ++x) {
+      const int r2 = (x - 20) * (x - 20) + (y - 20) * (y - 20);
+      disc.mask[static_cast<std::size_t>(y * 41 + x)] = r2 <= 400 && r2 > 25 ? 1 : 0;
+    }
+  }
+  cases.push_back(disc);
+  return cases;
+}
+
+TEST(BiniStencil, SegmentsCoverTheGridAndPointAtTheNeighbours) {
+  for (const MaskCase& c : masks()) {
+    SCOPED_TRACE(c.name);
+    const Grid g = grid_of(c.mask, c.height, c.width);
+    ASSERT_FALSE(g.segments.empty());
+    EXPECT_EQ(g.segments.front().begin, 0);
+    EXPECT_EQ(g.segments.back().end, g.n);
+    for (std::size_t k = 0; k < g.segments.size(); ++k) {
+      const Segment& seg = g.segments[k];
+      ASSERT_LT(seg.begin, seg.end);
+      if (k > 0) {
+        EXPECT_EQ(seg.begin, g.segments[k - 1].end);
+      }
+      for (Index i = seg.begin; i < seg.end; ++i) {
+        const auto ui = static_cast<std::size_t>(i);
+        if (g.has_up[ui]) {
+          EXPECT_EQ(i - seg.up_offset, g.up[ui]);
+        }
+        if (g.has_down[ui]) {
+          EXPECT_EQ(i + seg.down_offset, g.down[ui]);
+        }
+        // Missing neighbours are read too (with weight 0): inside the vector.
+        EXPECT_GE(i - seg.up_offset, 0);
+        EXPECT_LT(i + seg.down_offset, g.n);
+      }
+      EXPECT_EQ(segment_of(g, seg.begin), k);
+      EXPECT_EQ(segment_of(g, seg.end - 1), k);
+    }
+  }
+}
+
+TEST(BiniStencil, SegmentStencilEqualsTheNeighbourListsBitForBit) {
+  unsigned seed = 1;
+  for (const MaskCase& c : masks()) {
+    SCOPED_TRACE(c.name);
+    const Grid g = grid_of(c.mask, c.height, c.width);
+    const System s = system_of(g, seed++);
+    Padded p(g.n);
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> value(-3.0, 3.0);
+    for (Index i = 0; i < g.n; ++i) p.data()[i] = value(rng);
+    std::vector<double> q(static_cast<std::size_t>(g.n));
+    const double pq = apply(g, s, p.data(), q.data(), 1);
+    double expected_pq = 0.0;
+    for (Index i = 0; i < g.n; ++i) {
+      EXPECT_EQ(q[static_cast<std::size_t>(i)], reference_at(g, s, p.data(), i)) << "pixel " << i;
+      expected_pq += p.data()[i] * q[static_cast<std::size_t>(i)];
+    }
+    EXPECT_NEAR(pq, expected_pq, 1e-12 * (1.0 + std::abs(expected_pq)));
+    // A sub-range that starts inside a segment, as the restriction's rows do.
+    if (g.n > 3) {
+      const Index begin = g.n / 3;
+      const Index end = g.n - 1;
+      std::vector<double> part(static_cast<std::size_t>(end - begin));
+      stencil(g, s, p.data(), part.data(), begin, end, segment_of(g, begin));
+      for (Index i = begin; i < end; ++i) {
+        EXPECT_EQ(part[static_cast<std::size_t>(i - begin)], q[static_cast<std::size_t>(i)]);
+      }
+    }
+  }
+}
+
+TEST(BiniStencil, KernelsSumInTheLanesOfSumLanes) {
+  for (const Index n : {1, 3, 4, 5, 4099}) {
+    SCOPED_TRACE(n);
+    std::mt19937 rng(static_cast<unsigned>(n));
+    std::uniform_real_distribution<double> value(-1.0, 1.0);
+    const auto un = static_cast<std::size_t>(n);
+    std::vector<double> a(un), b(un), x(un), r(un), z(un), w0(un);
+    std::vector<float> inv(un);
+    for (std::size_t i = 0; i < un; ++i) {
+      a[i] = value(rng);
+      b[i] = value(rng);
+      x[i] = value(rng);
+      r[i] = value(rng);
+      inv[i] = static_cast<float>(1.5 + value(rng));
+    }
+    const auto lanes = [&](auto&& term) {
+      return sum_lanes<1>(0, n, [&](Index i, std::array<double, 1>& acc) { acc[0] += term(i); })[0];
+    };
+    EXPECT_EQ(dot_span(a.data(), b.data(), 0, n),
+              lanes([&](Index i) { return a[static_cast<std::size_t>(i)] * b[static_cast<std::size_t>(i)]; }));
+
+    const double alpha = 0.37;
+    const double omega = 0.8;
+    std::vector<double> x2 = x, r2 = r, w2(un);
+    const double rr = cg_update_span(x2.data(), a.data(), r2.data(), b.data(), inv.data(), w2.data(),
+                                     alpha, omega, 0, n);
+    const double rr_expected = lanes([&](Index i) {
+      const auto ui = static_cast<std::size_t>(i);
+      const double ri = r[ui] - alpha * b[ui];
+      EXPECT_EQ(x2[ui], x[ui] + alpha * a[ui]);
+      EXPECT_EQ(r2[ui], ri);
+      EXPECT_EQ(w2[ui], omega * inv[ui] * ri);
+      return ri * ri;
+    });
+    EXPECT_EQ(rr, rr_expected);
+
+    const double rz = smooth_span(x.data(), r.data(), inv.data(), a.data(), z.data(), omega, 0, n);
+    const double rz_expected = lanes([&](Index i) {
+      const auto ui = static_cast<std::size_t>(i);
+      const double zi = x[ui] + omega * inv[ui] * (r[ui] - a[ui]);
+      EXPECT_EQ(z[ui], zi);
+      return r[ui] * zi;
+    });
+    EXPECT_EQ(rz, rz_expected);
+  }
+}
+
+}  // namespace
+}  // namespace e3d::bini_detail

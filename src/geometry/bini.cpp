@@ -44,7 +44,196 @@ void check_positive(double value, const char* name) {
   }
 }
 
-double sigmoid(double t) { return 1.0 / (1.0 + std::exp(-t)); }
+
+// The arrays of the energy and of the weights' update (integrate_bini's per-pixel targets; z
+// padded).
+struct EnergyArrays {
+  const double* z;
+  const double* sz;
+  const double* sq;
+  const double* hu;
+  const double* hv;
+  const double* prior;
+  const double* lambda;
+  const std::uint8_t* has_left;
+  const std::uint8_t* has_right;
+  const std::uint8_t* has_up;
+  const std::uint8_t* has_down;
+  double* wu;
+  double* wv;
+  double k;
+};
+
+// Pixels [begin, end) (one block of at most kBlock) of the energy E(z) of bini.hpp, summed in
+// sum_lanes' order; with `reweigh`, first the bilateral weights from z (bini.hpp, "Iteration" and
+// "Scaled form"): w_u = sigmoid(k · s_z² ((u−)² − (u+)²)), w_v likewise, a missing difference
+// counting as 0. term is scratch for the block's per-pixel terms. The neighbours are read at the
+// segments' constant offsets and the present ones picked by selects, so that the loops vectorize
+// with them; a missing neighbour's value is read and dropped.
+__attribute__((target_clones("avx2", "default"))) double energy_span(
+    const Grid& g, const EnergyArrays& e, bool reweigh, Index begin, Index end, double* term) {
+  const double* z = e.z;
+  const std::uint8_t* hl = e.has_left;
+  const std::uint8_t* hr = e.has_right;
+  const std::uint8_t* hup = e.has_up;
+  const std::uint8_t* hdn = e.has_down;
+  double* wu = e.wu;
+  double* wv = e.wv;
+  const double* sq = e.sq;
+  const double* sz = e.sz;
+  const double* gu = e.hu;
+  const double* gv = e.hv;
+  const double* prior = e.prior;
+  const double* lambda = e.lambda;
+  const double kk = e.k;
+  const Index first = begin;
+  double* t_out = term - first;
+  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
+    const bini_detail::Segment& seg = g.segments[k];
+    const Index stop = std::min(end, seg.end);
+    const Index ou = seg.up_offset;
+    const Index od = seg.down_offset;
+    if (reweigh) {
+      for (Index i = begin; i < stop; ++i) {
+        // Every value is loaded, then the present ones selected (a load only under its condition
+        // would keep the loop from vectorizing).
+        const double zi = z[i];
+        const double zr = z[i + 1];
+        const double zl = z[i - 1];
+        const double zd = z[i + od];
+        const double zu = z[i - ou];
+        const double fu = hr[i] ? zr - zi : 0.0;
+        const double bu = hl[i] ? zi - zl : 0.0;
+        const double fv = hdn[i] ? zd - zi : 0.0;
+        const double bv = hup[i] ? zi - zu : 0.0;
+        wu[i] = kk * sq[i] * (bu * bu - fu * fu);
+        wv[i] = kk * sq[i] * (bv * bv - fv * fv);
+      }
+      bini_detail::sigmoid_span(wu, begin, stop);
+      bini_detail::sigmoid_span(wv, begin, stop);
+    }
+    for (Index i = begin; i < stop; ++i) {
+      const double zi = z[i];
+      const double szi = sz[i];
+      const double wui = wu[i];
+      const double wvi = wv[i];
+      const double rr = szi * (z[i + 1] - zi) - gu[i];
+      const double rl = szi * (zi - z[i - 1]) - gu[i];
+      const double rd = szi * (z[i + od] - zi) - gv[i];
+      const double ru = szi * (zi - z[i - ou]) - gv[i];
+      const double er = wui * rr * rr;
+      const double el = (1.0 - wui) * rl * rl;
+      const double ed = wvi * rd * rd;
+      const double eu = (1.0 - wvi) * ru * ru;
+      double t = 0.0;
+      t += hr[i] ? er : 0.0;
+      t += hl[i] ? el : 0.0;
+      t += hdn[i] ? ed : 0.0;
+      t += hup[i] ? eu : 0.0;
+      const double dz = zi - prior[i];
+      t_out[i] = t + lambda[i] * dz * dz;
+    }
+    begin = stop;
+  }
+  return bini_detail::sum_lanes<1>(0, end - first, [&](Index i, std::array<double, 1>& acc) {
+    acc[0] += term[i];
+  })[0];
+}
+
+// The inputs of the system's build (integrate_bini's per-pixel arrays; wu, wv, sq, thu and thv
+// with one element more, see there) and its right-hand side.
+struct SystemArrays {
+  const double* wu;
+  const double* wv;
+  const double* sq;
+  const double* thu;
+  const double* thv;
+  const double* prior;
+  const double* lambda;
+  double* b;
+};
+
+// The normal equations of E for fixed weights, part 1, pixels [begin, end): the right and down
+// edges' weights (w_u s_z,i² + (1 − w_u,j) s_z,j²; bini.hpp) and weighted targets, 0 where the
+// neighbour is missing. Neighbours at the segments' constant offsets, selects: it vectorizes.
+__attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g,
+                                                                   const SystemArrays& a,
+                                                                   System& s, Index begin,
+                                                                   Index end) {
+  const std::uint8_t* hr = g.has_right.data();
+  const std::uint8_t* hd = g.has_down.data();
+  float* wr = s.wr.data();
+  float* wd = s.wd.data();
+  double* gr = s.gr.data();
+  double* gd = s.gd.data();
+  const double* wu = a.wu;
+  const double* wv = a.wv;
+  const double* sq = a.sq;
+  const double* thu = a.thu;
+  const double* thv = a.thv;
+  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
+    const bini_detail::Segment& seg = g.segments[k];
+    const Index stop = std::min(end, seg.end);
+    const Index od = seg.down_offset;
+    for (Index i = begin; i < stop; ++i) {
+      const double ar = wu[i];
+      const double cr = 1.0 - wu[i + 1];
+      const auto wr_i = static_cast<float>(ar * sq[i] + cr * sq[i + 1]);
+      const double gr_i = ar * thu[i] + cr * thu[i + 1];
+      const Index j = i + od;
+      const double ad = wv[i];
+      const double cd = 1.0 - wv[j];
+      const auto wd_i = static_cast<float>(ad * sq[i] + cd * sq[j]);
+      const double gd_i = ad * thv[i] + cd * thv[j];
+      wr[i] = hr[i] ? wr_i : 0.0f;
+      gr[i] = hr[i] ? gr_i : 0.0;
+      wd[i] = hd[i] ? wd_i : 0.0f;
+      gd[i] = hd[i] ? gd_i : 0.0;
+    }
+    begin = stop;
+  }
+}
+
+// Part 2, after part 1 for every pixel: the up weight's copy, the diagonal (Σ edge weights + λ),
+// its inverse (the Jacobi smoother's) and b = λ d + Σ of the edges' targets (bini.hpp).
+__attribute__((target_clones("avx2", "default"))) void build_rows(const Grid& g,
+                                                                  const SystemArrays& a,
+                                                                  System& s, Index begin,
+                                                                  Index end) {
+  const std::uint8_t* hl = g.has_left.data();
+  const std::uint8_t* hu = g.has_up.data();
+  const float* wr = s.wr.data();
+  const float* wd = s.wd.data();
+  const double* gr = s.gr.data();
+  const double* gd = s.gd.data();
+  float* wu = s.wu.data();
+  double* diag = s.diag.data();
+  float* inv = s.inv_diag.data();
+  const double* lambda = a.lambda;
+  const double* prior = a.prior;
+  double* b = a.b;
+  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
+    const bini_detail::Segment& seg = g.segments[k];
+    const Index stop = std::min(end, seg.end);
+    const Index ou = seg.up_offset;
+    for (Index i = begin; i < stop; ++i) {
+      const double wl_all = wr[i - 1];
+      const double gl_all = gr[i - 1];
+      const double wu_all = wd[i - ou];
+      const double gu_all = gd[i - ou];
+      const double wl_i = hl[i] ? wl_all : 0.0;
+      const double gl_i = hl[i] ? gl_all : 0.0;
+      const double wu_i = hu[i] ? wu_all : 0.0;
+      const double gu_i = hu[i] ? gu_all : 0.0;
+      wu[i] = static_cast<float>(wu_i);
+      const double d = static_cast<double>(wr[i]) + wl_i + wd[i] + wu_i + lambda[i];
+      diag[i] = d;
+      inv[i] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;
+      b[i] = lambda[i] * prior[i] + gl_i - gr[i] + gu_i - gd[i];
+    }
+    begin = stop;
+  }
+}
 
 // Halvings of an outer step that raises the energy before the loop stays where it was.
 constexpr int kMaxHalvings = 3;
@@ -54,25 +243,20 @@ constexpr int kMaxHalvings = 3;
 // the A-norm error of z + β d for the new system (a Galerkin step along d), so the start is never
 // farther from the new solution, in that norm, than z itself. Also sets z_prev = z (before the
 // step) and az = A z for the new z (as A z + β A d: CG then needs no operator application for its
-// first residual). d, zp and ad are work vectors. Returns β (0 where dᵀA d is not positive).
-double predict_start(const Grid& g, const System& s, const std::vector<double>& b,
-                     std::vector<double>& z, std::vector<double>& z_prev,
-                     bini_detail::Padded& d, bini_detail::Padded& zp, std::vector<double>& az,
+// first residual). z is padded (bini_detail::Padded); d and ad are work vectors. Returns β (0
+// where dᵀA d is not positive).
+double predict_start(const Grid& g, const System& s, const std::vector<double>& b, double* z,
+                     std::vector<double>& z_prev, bini_detail::Padded& d, std::vector<double>& az,
                      std::vector<double>& ad, int nt) {
   const Index n = g.n;
   double* dd = d.data();
-  double* zz = zp.data();
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-  for (Index i = 0; i < n; ++i) {
-    const auto ui = static_cast<std::size_t>(i);
-    dd[i] = z[ui] - z_prev[ui];
-    zz[i] = z[ui];
-    z_prev[ui] = z[ui];
-  }
-  bini_detail::apply(g, s, zz, az.data(), nt);
+  bini_detail::apply(g, s, z, az.data(), nt);
   const double dr = block_sums<1>(n, nt, [&](Index i, std::array<double, 1>& acc) {
     const auto ui = static_cast<std::size_t>(i);
-    acc[0] += dd[i] * (b[ui] - az[ui]);
+    const double di = z[i] - z_prev[ui];
+    dd[i] = di;
+    z_prev[ui] = z[i];
+    acc[0] += di * (b[ui] - az[ui]);
   })[0];
   const double dad = bini_detail::apply(g, s, dd, ad.data(), nt);
   const double beta = dad > 0.0 && std::isfinite(dr / dad) ? dr / dad : 0.0;
@@ -80,7 +264,7 @@ double predict_start(const Grid& g, const System& s, const std::vector<double>& 
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) {
       const auto ui = static_cast<std::size_t>(i);
-      z[ui] += beta * dd[i];
+      z[i] += beta * dd[i];
       az[ui] += beta * ad[ui];
     }
   }
@@ -205,7 +389,10 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   // Each difference term of pixel i is (sz_i·u − hu_i)² (and likewise for v): scaled form
   // sz = n_z, hu = n_x, hv = −n_y; literal form sz = 1, hu = n_x / n_z, hv = −n_y / n_z (n_z
   // clamped, normals normalized unless told otherwise). sq = sz², th = sz·h.
-  std::vector<double> sz(un, 1.0), hu(un), hv(un), thu(un), thv(un), prior(un, 0.0), sq(un, 1.0);
+  // sq, thu and thv have one element more (n), so that the system's build may read pixel i + 1 of
+  // the last pixel (and drop it: it has no right neighbour).
+  std::vector<double> sz(un, 1.0), hu(un), hv(un), thu(un + 1), thv(un + 1), prior(un, 0.0),
+      sq(un + 1, 1.0);
   System s;
   s.lambda.assign(un, 0.0);
   for (Index i = 0; i < n; ++i) {
@@ -275,123 +462,64 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   }
 
   // ---- Weights, system, energy.
-  std::vector<double> wu_w(un, 0.5), wv_w(un, 0.5);
+  std::vector<double> wu_w(un + 1, 0.5), wv_w(un + 1, 0.5);  // + 1: as sq
   s.wr = bini_detail::PaddedFloat(n);
-  s.gr.assign(un, 0.0);
+  s.gr = bini_detail::Padded(n);
   s.wd = bini_detail::PaddedFloat(n);
   s.wu.assign(un, 0.0f);
-  s.gd.assign(un, 0.0);
+  s.gd = bini_detail::Padded(n);
   s.diag.assign(un, 0.0);
   s.inv_diag.assign(un, 0.0f);
   s.lambda_f.resize(un);
   for (std::size_t i = 0; i < un; ++i) s.lambda_f[i] = static_cast<float>(s.lambda[i]);
   std::vector<double> b(un, 0.0);
 
+  const SystemArrays sa{wu_w.data(), wv_w.data(), sq.data(),       thu.data(),
+                        thv.data(),  prior.data(), s.lambda.data(), b.data()};
+  // The system for the current weights: the right and down edges, then (they need the left and
+  // up neighbours' edges) each pixel's diagonal and right-hand side. By fixed blocks.
   const auto build = [&] {
+    const Index blocks = (n + bini_detail::kBlock - 1) / bini_detail::kBlock;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      if (g.has_right[ui]) {
-        const double a = wu_w[ui];
-        const double c = 1.0 - wu_w[ui + 1];
-        s.wr[ui] = static_cast<float>(a * sq[ui] + c * sq[ui + 1]);
-        s.gr[ui] = a * thu[ui] + c * thu[ui + 1];
-      } else {
-        s.wr[ui] = 0.0f;
-        s.gr[ui] = 0.0;
-      }
-      if (g.has_down[ui]) {
-        const auto j = static_cast<std::size_t>(g.down[ui]);
-        const double a = wv_w[ui];
-        const double c = 1.0 - wv_w[j];
-        s.wd[ui] = static_cast<float>(a * sq[ui] + c * sq[j]);
-        s.gd[ui] = a * thv[ui] + c * thv[j];
-      } else {
-        s.wd[ui] = 0.0f;
-        s.gd[ui] = 0.0;
-      }
+    for (Index k = 0; k < blocks; ++k) {
+      build_edges(g, sa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
     }
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      const double wl = g.has_left[ui] ? s.wr[ui - 1] : 0.0;
-      const double gl = g.has_left[ui] ? s.gr[ui - 1] : 0.0;
-      const auto u = static_cast<std::size_t>(g.up[ui]);
-      const double wu = g.has_up[ui] ? s.wd[u] : 0.0;
-      const double gup = g.has_up[ui] ? s.gd[u] : 0.0;
-      s.wu[ui] = static_cast<float>(wu);
-      const double d = static_cast<double>(s.wr[ui]) + wl + s.wd[ui] + wu + s.lambda[ui];
-      s.diag[ui] = d;
-      s.inv_diag[ui] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;
-      b[ui] = s.lambda[ui] * prior[ui] + gl - s.gr[ui] + gup - s.gd[ui];
+    for (Index k = 0; k < blocks; ++k) {
+      build_rows(g, sa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
     }
   };
 
-  std::vector<double> z(un, 0.0);
+  // The unknown, padded (z[−1] and z[n] are 0) for the stencils and the energy's neighbours.
+  bini_detail::Padded z_storage(n);
+  double* z = z_storage.data();
   if (has_prior) {
-    for (std::size_t i = 0; i < un; ++i) {
-      if (s.lambda[i] > 0.0) z[i] = prior[i];
+    for (Index i = 0; i < n; ++i) {
+      if (s.lambda[static_cast<std::size_t>(i)] > 0.0) z[i] = prior[static_cast<std::size_t>(i)];
     }
   }
 
   // E(z) with the current weights; with `reweigh`, first sets pixel i's weights from z (they
-  // are read at pixel i only, so the update and the energy share one pass). Raw pointers, taken
-  // here: exp is an opaque call, after which the loop would otherwise reload every vector's data
-  // pointer through the captured references (a third of this pass's time).
+  // are read at pixel i only, so the update and the energy share one pass).
+  const EnergyArrays ea{z,
+                        sz.data(),
+                        sq.data(),
+                        hu.data(),
+                        hv.data(),
+                        prior.data(),
+                        s.lambda.data(),
+                        g.has_left.data(),
+                        g.has_right.data(),
+                        g.has_up.data(),
+                        g.has_down.data(),
+                        wu_w.data(),
+                        wv_w.data(),
+                        options.k};
   const auto energy = [&](bool reweigh) {
-    const double k = options.k;
-    const double* zz = z.data();
-    const double* szp = sz.data();
-    const double* sqp = sq.data();
-    const double* hup = hu.data();
-    const double* hvp = hv.data();
-    const double* pr = prior.data();
-    const double* lam = s.lambda.data();
-    const Index* up = g.up.data();
-    const Index* down = g.down.data();
-    const std::uint8_t* hl = g.has_left.data();
-    const std::uint8_t* hr = g.has_right.data();
-    const std::uint8_t* hu8 = g.has_up.data();
-    const std::uint8_t* hd = g.has_down.data();
-    double* wu = wu_w.data();
-    double* wv = wv_w.data();
-    return block_sums<1>(n, nt, [=](Index i, std::array<double, 1>& acc) {
-      const double zi = zz[i];
-      const double zr = zz[i + (hr[i] ? 1 : 0)];
-      const double zl = zz[i - (hl[i] ? 1 : 0)];
-      const double zd = zz[down[i]];
-      const double zu = zz[up[i]];
-      if (reweigh) {
-        const double fu = hr[i] ? zr - zi : 0.0;
-        const double bu = hl[i] ? zi - zl : 0.0;
-        const double fv = hd[i] ? zd - zi : 0.0;
-        const double bv = hu8[i] ? zi - zu : 0.0;
-        wu[i] = sigmoid(k * sqp[i] * (bu * bu - fu * fu));
-        wv[i] = sigmoid(k * sqp[i] * (bv * bv - fv * fv));
-      }
-      const double wui = wu[i];
-      const double wvi = wv[i];
-      const double szi = szp[i];
-      double t = 0.0;
-      if (hr[i]) {
-        const double r = szi * (zr - zi) - hup[i];
-        t += wui * r * r;
-      }
-      if (hl[i]) {
-        const double r = szi * (zi - zl) - hup[i];
-        t += (1.0 - wui) * r * r;
-      }
-      if (hd[i]) {
-        const double r = szi * (zd - zi) - hvp[i];
-        t += wvi * r * r;
-      }
-      if (hu8[i]) {
-        const double r = szi * (zi - zu) - hvp[i];
-        t += (1.0 - wvi) * r * r;
-      }
-      const double dz = zi - pr[i];
-      acc[0] += t + lam[i] * dz * dz;
-    })[0];
+    return bini_detail::block_sums_ranged<1>(
+        n, nt, [&](Index begin, Index end, double* term, std::array<double, 1>& acc) {
+          acc[0] = energy_span(g, ea, reweigh, begin, end, term);
+        })[0];
   };
 
   BiniResult result;
@@ -409,11 +537,10 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   // z at the start of the outer iteration: the prediction's last step and the backtracking's
   // anchor.
   std::vector<double> z_prev;
-  std::unique_ptr<bini_detail::Padded> step, z_padded;
+  std::unique_ptr<bini_detail::Padded> step;
   std::vector<double> az, ad;  // A z for the predicted z; A d
   if (options.predict_start) {
     step = std::make_unique<bini_detail::Padded>(n);
-    z_padded = std::make_unique<bini_detail::Padded>(n);
     az.resize(un);
     ad.resize(un);
   }
@@ -421,9 +548,9 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     build();
     const bool predicted = options.predict_start && !z_prev.empty();
     if (predicted) {
-      predict_start(g, s, b, z, z_prev, *step, *z_padded, az, ad, nt);
+      predict_start(g, s, b, z, z_prev, *step, az, ad, nt);
     } else {
-      z_prev = z;
+      z_prev.assign(z, z + n);
     }
     int cg = 0;
     if (ic) {
@@ -445,7 +572,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
       for (Index i = 0; i < n; ++i) {
         const auto ui = static_cast<std::size_t>(i);
-        z[ui] = z_prev[ui] + t * (z[ui] - z_prev[ui]);
+        z[i] = z_prev[ui] + t * (z[i] - z_prev[ui]);
       }
       e = energy(true);
       ++result.halvings;
@@ -479,12 +606,13 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     std::vector<double> count(static_cast<std::size_t>(components), 0.0);
     for (std::size_t i = 0; i < un; ++i) {
       const auto c = static_cast<std::size_t>(g.component[i]);
-      sum[c] += z[i];
+      sum[c] += z[static_cast<Index>(i)];
       count[c] += 1.0;
     }
     for (std::size_t i = 0; i < un; ++i) {
       const auto c = static_cast<std::size_t>(g.component[i]);
-      z[i] = anchored[c] ? z[i] + prior_shift : z[i] - sum[c] / count[c];
+      const auto zi = static_cast<Index>(i);
+      z[zi] = anchored[c] ? z[zi] + prior_shift : z[zi] - sum[c] / count[c];
     }
   }
 
@@ -494,7 +622,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   result.w_v = Image(height, width, 1, 0.5f);
   for (std::size_t i = 0; i < un; ++i) {
     const auto p = static_cast<std::size_t>(g.pixel[i]);
-    result.depth.data()[p] = static_cast<float>(z[i] * options.pixel_size);
+    result.depth.data()[p] = static_cast<float>(z[static_cast<Index>(i)] * options.pixel_size);
     result.w_u.data()[p] = static_cast<float>(wu_w[i]);
     result.w_v.data()[p] = static_cast<float>(wv_w[i]);
   }

@@ -100,9 +100,9 @@ struct MgSolver::Impl {
     }
     grid_multigrid::Level& l1 = grids_.first();
     double* b1 = l1.at(l1.b);
-    std::fill(l1.b.begin(), l1.b.end(), 0.0);
-    // The restriction of the residual, by level-1 rows: a cell's sum takes its pixels in index
-    // order whatever the thread count. Each thread computes its rows' A x into its own scratch.
+    // The restriction of the residual, by level-1 rows: each row of cells is cleared and summed
+    // from its own pixels in index order, whatever the thread count (the padding stays 0). Each
+    // thread computes its rows' A x into its own scratch.
     const Index* rb = row_begin_.data();
     const std::size_t* rs = row_segment_.data();
     const int rows = l1.h;
@@ -113,6 +113,8 @@ struct MgSolver::Impl {
       for (int cy = 0; cy < rows; ++cy) {
         const Index begin = rb[cy];
         const Index end = rb[cy + 1];
+        std::fill(b1 + static_cast<std::ptrdiff_t>(cy) * l1.w,
+                  b1 + static_cast<std::ptrdiff_t>(cy + 1) * l1.w, 0.0);
         stencil(g_, s, x, ax, begin, end, rs[cy]);
         for (Index i = begin; i < end; ++i) b1[cell[i]] += r[i] - ax[i - begin];
       }
@@ -150,23 +152,17 @@ double MgSolver::precondition(const System& s, const double* r, double* z, Padde
 
 // CG preconditioned with the multigrid V-cycle. Same stopping rule as solve_cg.
 int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
-                std::vector<double>& x, double tol, int max_iterations, int nt,
-                const double* ax) {
+                double* x, double tol, int max_iterations, int nt, const double* ax) {
   const Index n = g.n;
   mg.setup(s);
   CgWork& cw = mg.work();
   Padded& p = cw.p;
   Padded& work = cw.work;
-  Padded& xp = cw.xp;
   std::vector<double>& r = cw.r;
   std::vector<double>& q = cw.q;
   std::vector<double>& zv = cw.zv;
   if (ax == nullptr) {
-    double* xpd = xp.data();
-    const double* x0 = x.data();
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) xpd[i] = x0[i];
-    apply(g, s, xpd, q.data(), nt);
+    apply(g, s, x, q.data(), nt);
     ax = q.data();
   }
   const auto start = block_sums<2>(n, nt, [&](Index i, std::array<double, 2>& acc) {
@@ -190,7 +186,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
     for (Index i = 0; i < n; ++i) pp[i] = z0[i];
   }
-  double* xd = x.data();
+  double* xd = x;
   double* rd = r.data();
   const double* qd = q.data();
   const double* zd = zv.data();

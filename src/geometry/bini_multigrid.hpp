@@ -19,9 +19,9 @@ namespace e3d::bini_detail {
 // The vectors of solve_cg_mg, allocated once per integration rather than once per outer
 // iteration (their page faults and zero fills were ~5% of a 512² solve).
 struct CgWork {
-  Padded p, work, xp;
+  Padded p, work;
   std::vector<double> r, q, zv;
-  explicit CgWork(Index n) : p(n), work(n), xp(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
+  explicit CgWork(Index n) : p(n), work(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
 };
 
 class MgSolver {
@@ -46,12 +46,11 @@ class MgSolver {
   CgWork work_;
 };
 
-// CG preconditioned with the multigrid V-cycle, from the given x, stopping at
+// CG preconditioned with the multigrid V-cycle, from the given x (padded, as solve_cg's), stopping at
 // ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s).
 // ax, when given, is A x for the given x (n values), so that the first residual needs no
 // operator application.
 int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
-                std::vector<double>& x, double tol, int max_iterations, int nt,
-                const double* ax = nullptr);
+                double* x, double tol, int max_iterations, int nt, const double* ax = nullptr);
 
 }  // namespace e3d::bini_detail

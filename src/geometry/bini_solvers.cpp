@@ -11,7 +11,7 @@
 
 namespace e3d::bini_detail {
 
-int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, std::vector<double>& x,
+int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, double* x,
              double tol, int max_iterations, int nt) {
   const Index n = g.n;
   Padded p(n);
@@ -21,9 +21,7 @@ int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, std::
   double* pp = p.data();
 
   // r = b − A x
-  Padded xp(n);
-  std::copy(x.begin(), x.end(), xp.data());
-  apply(g, s, xp.data(), q.data(), nt);
+  apply(g, s, x, q.data(), nt);
   const auto start = block_sums<3>(n, nt, [&](Index i, std::array<double, 3>& acc) {
     const auto ui = static_cast<std::size_t>(i);
     const double ri = b[ui] - q[ui];
@@ -42,7 +40,7 @@ int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, std::
   }
   const double threshold = tol * tol * bb;
   int iterations = 0;
-  double* xd = x.data();
+  double* xd = x;
   double* rd = r.data();
   double* qd = q.data();
   while (rr > threshold && iterations < max_iterations) {
@@ -96,7 +94,7 @@ IcSolver::IcSolver(const Grid& g) : g_(g), a_(g.n, g.n) {
   a_.makeCompressed();
 }
 
-int IcSolver::solve(const System& s, const std::vector<double>& b, std::vector<double>& x,
+int IcSolver::solve(const System& s, const std::vector<double>& b, double* x,
                     double tol, int max_iterations) {
   // Column i holds rows up(i) < i − 1 < i < i + 1 < down(i), those present, in this order.
   double* v = a_.valuePtr();
@@ -116,7 +114,7 @@ int IcSolver::solve(const System& s, const std::vector<double>& b, std::vector<d
     throw SolverError("integrate_bini: the incomplete Cholesky factorization failed");
   }
   const Eigen::Map<const Eigen::VectorXd> bm(b.data(), g_.n);
-  Eigen::Map<Eigen::VectorXd> xm(x.data(), g_.n);
+  Eigen::Map<Eigen::VectorXd> xm(x, g_.n);
   const Eigen::VectorXd guess = xm;
   xm = cg_.solveWithGuess(bm, guess);
   if (!xm.allFinite()) {

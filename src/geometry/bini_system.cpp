@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
+#include <cstring>
 
 namespace e3d::bini_detail {
 
@@ -78,6 +80,55 @@ __attribute__((target_clones("avx2", "default"))) double smooth_span(
     z[i] = zi;
     return r[i] * zi;
   });
+}
+
+
+// e^x for x in [−708, 708]: x = k ln 2 + r with k the nearest integer to x / ln 2 and |r| ≤ ln 2 / 2
+// (ln 2 in two parts, the first with its low bits zero so that k · ln2_hi is exact: Cody and
+// Waite's reduction), e^r by its Taylor series to r^13 (the next term is below 2^−57 of the sum),
+// times 2^k built from its exponent bits. The rounding to k adds and subtracts 1.5 · 2^52, whose
+// low mantissa bits then hold k. Every step is an ordinary operation, so loops of it vectorize.
+namespace {
+constexpr double kLog2e = 1.4426950408889634;        // 1 / ln 2
+constexpr double kLn2Hi = 6.93147180369123816490e-01;  // ln 2, high 32 bits
+constexpr double kLn2Lo = 1.90821492927058770002e-10;  // ln 2 − kLn2Hi
+constexpr double kRound = 6755399441055744.0;         // 1.5 · 2^52
+
+inline double exp_reduced(double x) {
+  const double kd = x * kLog2e + kRound;
+  const double k = kd - kRound;
+  const double r = (x - k * kLn2Hi) - k * kLn2Lo;
+  double p = 1.0 / 6227020800.0;  // 1/13!
+  p = p * r + 1.0 / 479001600.0;
+  p = p * r + 1.0 / 39916800.0;
+  p = p * r + 1.0 / 3628800.0;
+  p = p * r + 1.0 / 362880.0;
+  p = p * r + 1.0 / 40320.0;
+  p = p * r + 1.0 / 5040.0;
+  p = p * r + 1.0 / 720.0;
+  p = p * r + 1.0 / 120.0;
+  p = p * r + 1.0 / 24.0;
+  p = p * r + 1.0 / 6.0;
+  p = p * r + 0.5;
+  p = p * r + 1.0;
+  p = p * r + 1.0;
+  std::int64_t kbits = 0;
+  std::int64_t rbits = 0;
+  std::memcpy(&kbits, &kd, sizeof kd);
+  std::memcpy(&rbits, &kRound, sizeof kRound);
+  const std::int64_t scale_bits = (kbits - rbits + 1023) << 52;
+  double scale = 0.0;
+  std::memcpy(&scale, &scale_bits, sizeof scale);
+  return p * scale;
+}
+}  // namespace
+
+__attribute__((target_clones("avx2", "default"))) void sigmoid_span(double* t, Index begin,
+                                                                     Index end) {
+  // −t clamped to ±708 (beyond, the weight is within 1e−307 of 0 or 1 anyway), then the weight:
+  // two loops, as the compiler does not vectorize the clamp and the exponential in one.
+  for (Index i = begin; i < end; ++i) t[i] = std::min(708.0, std::max(-708.0, -t[i]));
+  for (Index i = begin; i < end; ++i) t[i] = 1.0 / (1.0 + exp_reduced(t[i]));
 }
 
 }  // namespace e3d::bini_detail

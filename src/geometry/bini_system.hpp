@@ -140,6 +140,7 @@ inline void build_segments(Grid& g) {
 // Padded vector: data()[-1] and data()[n] exist and stay 0.
 struct Padded {
   std::vector<double> storage;
+  Padded() = default;
   explicit Padded(Index n) : storage(static_cast<std::size_t>(n) + 2, 0.0) {}
   double* data() { return storage.data() + 1; }
   [[nodiscard]] const double* data() const { return storage.data() + 1; }
@@ -168,7 +169,7 @@ struct System {
   // The up weight again, per pixel (wd[up[i]], 0 where i has no up neighbour): inside a segment
   // the up neighbour's value is read at a constant offset, and a missing one must weigh 0.
   std::vector<float> wu;
-  std::vector<double> gr, gd;
+  Padded gr, gd;  // padded like wr, wd
   std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
   std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
   std::vector<float> lambda_f;       // λ for the matrix-free operator
@@ -193,6 +194,11 @@ double cg_update_span(double* x, const double* p, double* r, const double* q, co
 // z = x + ω D⁻¹ (r − A x) with ax[i − begin] = (A x)_i; returns Σ r_i z_i.
 double smooth_span(const double* x, const double* r, const float* inv, const double* ax, double* z,
                    double omega, Index begin, Index end);
+
+// t = sigmoid(t) = 1 / (1 + e^−t) on [begin, end), with an exponential of its own (in
+// bini_system.cpp) that vectorizes, within a few units in the last place of std::exp's (the
+// weights of every outer iteration: two per pixel).
+void sigmoid_span(double* t, Index begin, Index end);
 
 // The index of the segment that holds pixel i.
 inline std::size_t segment_of(const Grid& g, Index i) {

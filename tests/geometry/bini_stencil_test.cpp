@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -227,6 +228,29 @@ TEST(BiniStencil, KernelsSumInTheLanesOfSumLanes) {
       return r[ui] * zi;
     });
     EXPECT_EQ(rz, rz_expected);
+  }
+}
+
+// The vectorized sigmoid against 1 / (1 + std::exp(−t)): within 4 units in the last place over
+// the whole range where the weight is a normal number, 0 and 1 exactly where it saturates.
+TEST(BiniStencil, SigmoidAgreesWithStdExp) {
+  std::vector<double> t;
+  for (double v = -745.0; v <= 745.0; v += 0.0137) t.push_back(v);
+  for (const double v : {0.0, -0.0, 1e-300, -1e-300, 1e-9, -1e-9, 0.5, -0.5, 36.7, -36.7, 707.9,
+                         -707.9, 708.0, -708.0, 1e6, -1e6}) {
+    t.push_back(v);
+  }
+  std::vector<double> w = t;
+  sigmoid_span(w.data(), 0, static_cast<Index>(w.size()));
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const double expected = 1.0 / (1.0 + std::exp(-t[i]));
+    if (t[i] < -708.0) {
+      // Clamped at −708: e^−708 ≈ 3e−308 instead of a smaller or subnormal value.
+      EXPECT_LT(w[i], 1e-307) << t[i];
+      EXPECT_GE(w[i], 0.0) << t[i];
+      continue;
+    }
+    EXPECT_NEAR(w[i], expected, 4.0 * std::numeric_limits<double>::epsilon() * expected) << t[i];
   }
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 #include "core/error.hpp"
@@ -15,32 +16,37 @@ constexpr std::size_t kCoarsestCells = 64;
 // costs more than such a loop).
 int threads_for(const Level& l, int threads) { return l.n >= kParallelCells ? threads : 1; }
 
-// r = b − A x on the cells [begin, end) of one row (w: the row stride). Built for AVX2 and for
-// the baseline, picked at load time (without FMA both round alike: the same bytes); a function of
-// its own because the OpenMP loop bodies below are outlined and would not be cloned.
-__attribute__((target_clones("avx2", "default"))) void residual_span(
-    const double* wr, const double* wd, const double* d, const double* x, const double* b,
-    double* r, std::ptrdiff_t w, std::ptrdiff_t begin, std::ptrdiff_t end) {
+// The smoother's row kernels. Built for AVX2 and for the baseline, picked at load time (without
+// FMA both round alike: the same bytes); functions of their own because the OpenMP loop bodies
+// below are outlined and would not be cloned. w is the row stride; every cell of [begin, end) and
+// its four neighbours exist (padding).
+
+// The first damped-Jacobi sweep from x = 0 on [begin, end): x = ω D⁻¹ b, and its residual
+// r = b − A x, written to r_out[i − begin]; the neighbours' x are computed the same way, so the
+// pass needs no x of its own but the one it writes.
+__attribute__((target_clones("avx2", "default"))) void presmooth_span(
+    const double* wr, const double* wd, const double* d, const double* inv, const double* b,
+    double* x, double* r_out, std::ptrdiff_t w, std::ptrdiff_t begin, std::ptrdiff_t end) {
+  double* r = r_out - begin;
   for (std::ptrdiff_t i = begin; i < end; ++i) {
-    r[i] = b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] - wd[i] * x[i + w] -
-                   wd[i - w] * x[i - w]);
+    const double xi = kOmega * inv[i] * b[i];
+    const double xr = kOmega * inv[i + 1] * b[i + 1];
+    const double xl = kOmega * inv[i - 1] * b[i - 1];
+    const double xd = kOmega * inv[i + w] * b[i + w];
+    const double xu = kOmega * inv[i - w] * b[i - w];
+    x[i] = xi;
+    r[i] = b[i] - (d[i] * xi - wr[i] * xr - wr[i - 1] * xl - wd[i] * xd - wd[i - w] * xu);
   }
 }
 
-// r = b − A x on the level's spans.
-void residual(Level& l, int nt) {
-  const double* wr = l.at(l.wr);
-  const double* wd = l.at(l.wd);
-  const double* d = l.at(l.diag);
-  const double* x = l.at(l.x);
-  const double* b = l.at(l.b);
-  double* r = l.at(l.r);
-  const std::ptrdiff_t w = l.w;
-#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
-  for (int y = 0; y < l.h; ++y) {
-    const auto uy = static_cast<std::size_t>(y);
-    const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
-    residual_span(wr, wd, d, x, b, r, w, row + l.lo[uy], row + l.hi[uy]);
+// One damped-Jacobi sweep on [begin, end): xn = x + ω D⁻¹ (b − A x).
+__attribute__((target_clones("avx2", "default"))) void jacobi_span(
+    const double* wr, const double* wd, const double* d, const double* inv, const double* b,
+    const double* x, double* xn, std::ptrdiff_t w, std::ptrdiff_t begin, std::ptrdiff_t end) {
+  for (std::ptrdiff_t i = begin; i < end; ++i) {
+    xn[i] = x[i] + kOmega * inv[i] *
+                       (b[i] - (d[i] * x[i] - wr[i] * x[i + 1] - wr[i - 1] * x[i - 1] -
+                                wd[i] * x[i + w] - wd[i - w] * x[i - w]));
   }
 }
 
@@ -58,19 +64,68 @@ void smooth_from_zero(Level& l, int nt) {
   }
 }
 
-// Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times.
+// Damped Jacobi: x += ω D⁻¹ (b − A x), `sweeps` times. Each sweep writes the new x into r's
+// storage (only on the spans, like x: outside them both stay 0) and swaps the two.
 void smooth(Level& l, int sweeps, int nt) {
-  const double* inv = l.at(l.inv);
-  const double* r = l.at(l.r);
-  double* x = l.at(l.x);
   for (int k = 0; k < sweeps; ++k) {
-    residual(l, nt);
+    const double* wr = l.at(l.wr);
+    const double* wd = l.at(l.wd);
+    const double* d = l.at(l.diag);
+    const double* inv = l.at(l.inv);
+    const double* b = l.at(l.b);
+    const double* x = l.at(l.x);
+    double* xn = l.at(l.r);
+    const std::ptrdiff_t w = l.w;
 #pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
     for (int y = 0; y < l.h; ++y) {
       const auto uy = static_cast<std::size_t>(y);
-      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * l.w;
-      for (std::ptrdiff_t i = row + l.lo[uy]; i < row + l.hi[uy]; ++i)
-        x[i] += kOmega * inv[i] * r[i];
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
+      jacobi_span(wr, wd, d, inv, b, x, xn, w, row + l.lo[uy], row + l.hi[uy]);
+    }
+    std::swap(l.x, l.r);
+  }
+}
+
+// The pre-smoothing from x = 0 (x = ω D⁻¹ b on l's spans) and the restriction (Pᵀ) of its
+// residual into c.b: each coarse cell of c's spans sums the residuals of its 2×2 fine cells, in
+// the order (0, 0), (0, 1), (1, 0), (1, 1), fine cells outside l's spans counting 0. By coarse
+// rows; each thread keeps its two fine rows' residuals in a scratch of its own.
+void presmooth_and_restrict(Level& l, Level& c, int nt) {
+  const double* wr = l.at(l.wr);
+  const double* wd = l.at(l.wd);
+  const double* d = l.at(l.diag);
+  const double* inv = l.at(l.inv);
+  const double* b = l.at(l.b);
+  double* x = l.at(l.x);
+  double* cb = c.at(c.b);
+  const std::ptrdiff_t w = l.w;
+#pragma omp parallel num_threads(nt) if (nt > 1)
+  {
+    std::vector<double> rows(2 * static_cast<std::size_t>(w));
+#pragma omp for schedule(static, kRowChunk)
+    for (int cy = 0; cy < c.h; ++cy) {
+      const auto ucy = static_cast<std::size_t>(cy);
+      if (c.lo[ucy] >= c.hi[ucy]) continue;
+      const int x0 = 2 * c.lo[ucy];
+      const int x1 = std::min(l.w, 2 * c.hi[ucy]);
+      for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
+        const int y = 2 * cy + dy;
+        const auto uy = static_cast<std::size_t>(y);
+        double* r = rows.data() + static_cast<std::size_t>(dy) * static_cast<std::size_t>(w);
+        std::fill(r + x0, r + x1, 0.0);
+        if (l.lo[uy] < l.hi[uy]) {
+          const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(y) * w;
+          presmooth_span(wr, wd, d, inv, b, x, r + l.lo[uy], w, row + l.lo[uy], row + l.hi[uy]);
+        }
+      }
+      for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
+        double v = 0.0;
+        for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
+          const double* r = rows.data() + static_cast<std::size_t>(dy) * static_cast<std::size_t>(w);
+          for (int dx = 0; dx < 2 && 2 * cx + dx < l.w; ++dx) v += r[2 * cx + dx];
+        }
+        cb[static_cast<std::ptrdiff_t>(cy) * c.w + cx] = v;
+      }
     }
   }
 }
@@ -240,25 +295,8 @@ void CoarseGrids::cycle(std::size_t k) {
     }
     return;
   }
-  smooth_from_zero(l, nt);
-  residual(l, nt);
   Level& c = levels_[k + 1];
-  // Restriction (Pᵀ): each coarse cell sums the residuals of its 2×2 fine cells.
-  const double* r = l.at(l.r);
-  double* cb = c.at(c.b);
-#pragma omp parallel for schedule(static, kRowChunk) num_threads(nt) if (nt > 1)
-  for (int cy = 0; cy < c.h; ++cy) {
-    const auto ucy = static_cast<std::size_t>(cy);
-    for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
-      double v = 0.0;
-      for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
-        for (int dx = 0; dx < 2 && 2 * cx + dx < l.w; ++dx) {
-          v += r[static_cast<std::ptrdiff_t>(2 * cy + dy) * l.w + 2 * cx + dx];
-        }
-      }
-      cb[static_cast<std::ptrdiff_t>(cy) * c.w + cx] = v;
-    }
-  }
+  presmooth_and_restrict(l, c, nt);
   cycle(k + 1);
   // Prolongation (P): piecewise constant, scaled, onto the non-empty cells.
   const double* cxv = c.at(c.x);

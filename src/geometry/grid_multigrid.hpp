@@ -10,7 +10,8 @@
 // is the Galerkin PᵀAP, again a weighted 4-neighbour graph Laplacian plus a "ground" diagonal: the
 // edges between two aggregates add up, those inside one cancel, the ground (λ, anchor weights,
 // edges to fixed Dirichlet cells) adds up. Levels halve until one has at most 64 cells. V-cycle:
-// one damped-Jacobi sweep (ω = 0.8) before and after the coarse correction, which is scaled by
+// one damped-Jacobi sweep (ω = 0.8) before (from zero, fused with the restriction of its
+// residual: no residual array is written) and after the coarse correction, which is scaled by
 // coarse_scale; the coarsest level gets coarsest_sweeps Jacobi sweeps or, where its matrix is
 // positive definite (every component grounded), an exact dense Cholesky solve.
 
@@ -32,6 +33,8 @@ struct Level {
   int w = 0;
   std::size_t n = 0;
   std::ptrdiff_t pad = 0;
+  // r is the Jacobi sweeps' second buffer: a sweep writes the new x there and swaps the two (read
+  // x through at(x) after a cycle, not through a pointer taken before it).
   std::vector<double> wr, wd, ground, diag, inv, x, b, r;
   // Per row, the columns [lo, hi) that hold every cell with a fine cell below it (lo = hi: none).
   // The cycle works on these spans only: the cells outside keep x = r = b = 0 (never written).

@@ -469,7 +469,7 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   s.wu.assign(un, 0.0f);
   s.gd = bini_detail::Padded(n);
   s.diag.assign(un, 0.0);
-  s.inv_diag.assign(un, 0.0f);
+  s.inv_diag = bini_detail::PaddedFloat(n);
   s.lambda_f.resize(un);
   for (std::size_t i = 0; i < un; ++i) s.lambda_f[i] = static_cast<float>(s.lambda[i]);
   std::vector<double> b(un, 0.0);

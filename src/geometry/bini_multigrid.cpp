@@ -84,20 +84,16 @@ struct MgSolver::Impl {
     grids_.build();
   }
 
-  // z = M⁻¹ r (one V-cycle from zero); returns r · z. The fine-level steps are fused into four
-  // passes: pre-smoothing from zero (x = ω D⁻¹ r; skipped when `presmoothed`, i.e. the caller
-  // wrote it into work while updating r), its residual restricted to the level-1 cells, the
-  // coarse correction, and the post-smoothing written straight into z.
-  double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed) {
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z. The fine-level steps are fused into three
+  // passes: the restriction to the level-1 cells of the pre-smoothing's residual r − A x, with
+  // x = ω D⁻¹ r computed where it is read (stencil_scaled); after the coarse correction, x = ω D⁻¹ r
+  // plus the prolonged correction; the post-smoothing written straight into z. r is padded.
+  double precondition(const System& s, const double* r, double* z, Padded& work) {
     const Index n = g_.n;
     const float* inv = s.inv_diag.data();
     const Index* cell = cell_.data();
     const int nt = nt_;
     double* x = work.data();
-    if (!presmoothed) {
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-      for (Index i = 0; i < n; ++i) x[i] = kOmega * inv[i] * r[i];
-    }
     grid_multigrid::Level& l1 = grids_.first();
     double* b1 = l1.at(l1.b);
     // The restriction of the residual, by level-1 rows: each row of cells is cleared and summed
@@ -115,14 +111,14 @@ struct MgSolver::Impl {
         const Index end = rb[cy + 1];
         std::fill(b1 + static_cast<std::ptrdiff_t>(cy) * l1.w,
                   b1 + static_cast<std::ptrdiff_t>(cy + 1) * l1.w, 0.0);
-        stencil(g_, s, x, ax, begin, end, rs[cy]);
+        stencil_scaled(g_, s, r, kOmega, ax, begin, end, rs[cy]);
         for (Index i = begin; i < end; ++i) b1[cell[i]] += r[i] - ax[i - begin];
       }
     }
     grids_.cycle();
     const double* e1 = l1.at(l1.x);
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index i = 0; i < n; ++i) x[i] += e1[cell[i]];
+    for (Index i = 0; i < n; ++i) x[i] = kOmega * inv[i] * r[i] + e1[cell[i]];
     return block_sums_ranged<1>(
         n, nt, [&](Index begin, Index end, double* ax, std::array<double, 1>& acc) {
           stencil(g_, s, x, ax, begin, end, segment_of(g_, begin));
@@ -145,9 +141,8 @@ MgSolver::MgSolver(const Grid& g, int threads)
     : impl_(std::make_unique<Impl>(g, threads)), work_(g.n) {}
 MgSolver::~MgSolver() = default;
 void MgSolver::setup(const System& s) { impl_->setup(s); }
-double MgSolver::precondition(const System& s, const double* r, double* z, Padded& work,
-                              bool presmoothed) {
-  return impl_->precondition(s, r, z, work, presmoothed);
+double MgSolver::precondition(const System& s, const double* r, double* z, Padded& work) {
+  return impl_->precondition(s, r, z, work);
 }
 
 // CG preconditioned with the multigrid V-cycle. Same stopping rule as solve_cg.
@@ -158,7 +153,8 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   CgWork& cw = mg.work();
   Padded& p = cw.p;
   Padded& work = cw.work;
-  std::vector<double>& r = cw.r;
+  Padded& rp = cw.r;
+  double* rd = rp.data();
   std::vector<double>& q = cw.q;
   std::vector<double>& zv = cw.zv;
   if (ax == nullptr) {
@@ -167,9 +163,9 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   }
   const auto start = block_sums<2>(n, nt, [&](Index i, std::array<double, 2>& acc) {
     const auto ui = static_cast<std::size_t>(i);
-    r[ui] = b[ui] - ax[i];
+    rd[i] = b[ui] - ax[i];
     acc[0] += b[ui] * b[ui];
-    acc[1] += r[ui] * r[ui];
+    acc[1] += rd[i] * rd[i];
   });
   const double bb = start[0];
   double rr = start[1];
@@ -178,7 +174,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
   }
   const double threshold = tol * tol * bb;
   if (rr <= threshold) return 0;
-  double rz = mg.precondition(s, r.data(), zv.data(), work, false);
+  double rz = mg.precondition(s, rd, zv.data(), work);
   int it = 0;
   double* pp = p.data();
   {
@@ -187,10 +183,8 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
     for (Index i = 0; i < n; ++i) pp[i] = z0[i];
   }
   double* xd = x;
-  double* rd = r.data();
   const double* qd = q.data();
   const double* zd = zv.data();
-  const float* inv = s.inv_diag.data();
   while (rr > threshold && it < max_iterations) {
     const double pq = apply(g, s, pp, q.data(), nt);
     if (!(pq > 0.0) || !std::isfinite(pq)) {
@@ -199,11 +193,8 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     const double alpha = rz / pq;
-    // With the V-cycle's pre-smoothing of the new r (one pass fewer; wasted on the last
-    // iteration only).
-    double* w0 = work.data();
     rr = block_sums_ranged<1>(n, nt, [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
-      acc[0] = cg_update_span(xd, pp, rd, qd, inv, w0, alpha, MgSolver::kOmega, begin, end);
+      acc[0] = cg_update_span(xd, pp, rd, qd, begin, end, alpha);
     })[0];
     ++it;
     if (!std::isfinite(rr)) {
@@ -211,7 +202,7 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     if (rr <= threshold) break;
-    const double rz_new = mg.precondition(s, rd, zv.data(), work, true);
+    const double rz_new = mg.precondition(s, rd, zv.data(), work);
     const double beta = rz_new / rz;
     rz = rz_new;
     if (!(rz > 0.0)) break;

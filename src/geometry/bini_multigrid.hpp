@@ -19,9 +19,9 @@ namespace e3d::bini_detail {
 // The vectors of solve_cg_mg, allocated once per integration rather than once per outer
 // iteration (their page faults and zero fills were ~5% of a 512² solve).
 struct CgWork {
-  Padded p, work;
-  std::vector<double> r, q, zv;
-  explicit CgWork(Index n) : p(n), work(n), r(static_cast<std::size_t>(n)), q(r), zv(r) {}
+  Padded p, work, r;
+  std::vector<double> q, zv;
+  explicit CgWork(Index n) : p(n), work(n), r(n), q(static_cast<std::size_t>(n)), zv(q) {}
 };
 
 class MgSolver {
@@ -34,10 +34,8 @@ class MgSolver {
   void setup(const System& s);
   // Damping of the Jacobi smoother.
   static constexpr double kOmega = grid_multigrid::kOmega;
-  // z = M⁻¹ r (one V-cycle from zero); returns r · z. With `presmoothed`, work already holds the
-  // first smoothing step, work[i] = kOmega · inv_diag[i] · r[i] (solve_cg_mg fuses it into its
-  // update of r).
-  double precondition(const System& s, const double* r, double* z, Padded& work, bool presmoothed);
+  // z = M⁻¹ r (one V-cycle from zero); returns r · z. r padded; work is scratch.
+  double precondition(const System& s, const double* r, double* z, Padded& work);
   CgWork& work() { return work_; }
 
  private:

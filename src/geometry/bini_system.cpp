@@ -35,6 +35,36 @@ __attribute__((target_clones("avx2", "default"))) void stencil(const Grid& g, co
 }
 
 
+// The stencil of ω D⁻¹ r (bini_system.hpp), in the same order of operations as stencil's.
+__attribute__((target_clones("avx2", "default"))) void stencil_scaled(
+    const Grid& g, const System& s, const double* r, double omega, double* out, Index begin,
+    Index end, std::size_t first) {
+  const float* inv = s.inv_diag.data();
+  const float* wr = s.wr.data();
+  const float* wd = s.wd.data();
+  const float* wu = s.wu.data();
+  const float* lam = s.lambda_f.data();
+  for (std::size_t k = first; begin < end; ++k) {
+    const Segment& seg = g.segments[k];
+    const Index stop = std::min(end, seg.end);
+    const Index ou = seg.up_offset;
+    const Index od = seg.down_offset;
+    double* o = out - begin;
+    for (Index i = begin; i < stop; ++i) {
+      const double pi = omega * inv[i] * r[i];
+      const double pr = omega * inv[i + 1] * r[i + 1];
+      const double pl = omega * inv[i - 1] * r[i - 1];
+      const double pd = omega * inv[i + od] * r[i + od];
+      const double pu = omega * inv[i - ou] * r[i - ou];
+      o[i] = static_cast<double>(lam[i]) * pi + wr[i] * (pi - pr) + wr[i - 1] * (pi - pl) +
+             wd[i] * (pi - pd) + wu[i] * (pi - pu);
+    }
+    out += stop - begin;
+    begin = stop;
+  }
+}
+
+
 namespace {
 
 // The four lanes of sum_lanes (bini_system.hpp) for a kernel whose per-element term is
@@ -60,13 +90,11 @@ __attribute__((target_clones("avx2", "default"))) double dot_span(const double* 
 }
 
 __attribute__((target_clones("avx2", "default"))) double cg_update_span(
-    double* x, const double* p, double* r, const double* q, const float* inv, double* w0,
-    double alpha, double omega, Index begin, Index end) {
+    double* x, const double* p, double* r, const double* q, Index begin, Index end, double alpha) {
   return lanes4(begin, end, [&](Index i) {
     x[i] += alpha * p[i];
     const double ri = r[i] - alpha * q[i];
     r[i] = ri;
-    w0[i] = omega * inv[i] * ri;
     return ri * ri;
   });
 }

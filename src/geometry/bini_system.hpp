@@ -171,7 +171,7 @@ struct System {
   std::vector<float> wu;
   Padded gr, gd;  // padded like wr, wd
   std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
-  std::vector<float> inv_diag;       // Jacobi preconditioner and smoother
+  PaddedFloat inv_diag;              // Jacobi preconditioner and smoother (padded like wr)
   std::vector<float> lambda_f;       // λ for the matrix-free operator
 };
 
@@ -184,13 +184,19 @@ struct System {
 void stencil(const Grid& g, const System& s, const double* p, double* out, Index begin, Index end,
              std::size_t first);
 
+// The same for p = ω D⁻¹ r, each p_j computed where it is read (ω · inv_diag[j] · r[j], as a stored
+// copy would hold it): the V-cycle's first smoothing step from zero and its operator, without the
+// step's own array. r padded.
+void stencil_scaled(const Grid& g, const System& s, const double* r, double omega, double* out,
+                    Index begin, Index end, std::size_t first);
+
 // Kernels of the CG loops over [begin, end), each returning its sum in sum_lanes' order (the same
 // bytes as a sum_lanes loop over the same terms):
 // Σ a_i b_i.
 double dot_span(const double* a, const double* b, Index begin, Index end);
-// x += α p, r −= α q, w0 = ω D⁻¹ r (the V-cycle's pre-smoothing of the new r); returns Σ r_i².
-double cg_update_span(double* x, const double* p, double* r, const double* q, const float* inv,
-                      double* w0, double alpha, double omega, Index begin, Index end);
+// x += α p, r −= α q; returns Σ r_i².
+double cg_update_span(double* x, const double* p, double* r, const double* q, Index begin,
+                      Index end, double alpha);
 // z = x + ω D⁻¹ (r − A x) with ax[i − begin] = (A x)_i; returns Σ r_i z_i.
 double smooth_span(const double* x, const double* r, const float* inv, const double* ax, double* z,
                    double omega, Index begin, Index end);

@@ -171,6 +171,21 @@ TEST(BiniStencil, SegmentStencilEqualsTheNeighbourListsBitForBit) {
       expected_pq += p.data()[i] * q[static_cast<std::size_t>(i)];
     }
     EXPECT_NEAR(pq, expected_pq, 1e-12 * (1.0 + std::abs(expected_pq)));
+    // The stencil of ω D⁻¹ r with each value computed where it is read equals the stencil of a
+    // stored copy of ω D⁻¹ r.
+    {
+      System s2 = s;
+      s2.inv_diag = PaddedFloat(g.n);
+      Padded scaled(g.n);
+      for (Index i = 0; i < g.n; ++i) {
+        s2.inv_diag[static_cast<std::size_t>(i)] = static_cast<float>(0.5 + 0.01 * (i % 13));
+        scaled.data()[i] = 0.8 * s2.inv_diag.data()[i] * p.data()[i];
+      }
+      std::vector<double> direct(static_cast<std::size_t>(g.n)), on_the_fly(direct.size());
+      stencil(g, s2, scaled.data(), direct.data(), 0, g.n, 0);
+      stencil_scaled(g, s2, p.data(), 0.8, on_the_fly.data(), 0, g.n, 0);
+      EXPECT_EQ(direct, on_the_fly);
+    }
     // A sub-range that starts inside a segment, as the restriction's rows do.
     if (g.n > 3) {
       const Index begin = g.n / 3;
@@ -207,15 +222,13 @@ TEST(BiniStencil, KernelsSumInTheLanesOfSumLanes) {
 
     const double alpha = 0.37;
     const double omega = 0.8;
-    std::vector<double> x2 = x, r2 = r, w2(un);
-    const double rr = cg_update_span(x2.data(), a.data(), r2.data(), b.data(), inv.data(), w2.data(),
-                                     alpha, omega, 0, n);
+    std::vector<double> x2 = x, r2 = r;
+    const double rr = cg_update_span(x2.data(), a.data(), r2.data(), b.data(), 0, n, alpha);
     const double rr_expected = lanes([&](Index i) {
       const auto ui = static_cast<std::size_t>(i);
       const double ri = r[ui] - alpha * b[ui];
       EXPECT_EQ(x2[ui], x[ui] + alpha * a[ui]);
       EXPECT_EQ(r2[ui], ri);
-      EXPECT_EQ(w2[ui], omega * inv[ui] * ri);
       return ri * ri;
     });
     EXPECT_EQ(rr, rr_expected);

@@ -75,11 +75,11 @@ enum class BiniPreconditioner {
   // bench/RESULTS.md ("bini").
   kIncompleteCholesky,
   // The default: unsmoothed-aggregation multigrid V-cycle on the pixel grid (2×2 aggregates,
-  // Galerkin coarse operators, damped-Jacobi smoothing). 20–30× fewer CG iterations than Jacobi,
-  // each 5–8× dearer: 2.4–3.5× faster overall without a prior, about the same with one
-  // (bench/RESULTS.md); on Cao et al.'s owl at k = 2 only 8.5× fewer (9,918 → 1,173) and 2.2×
-  // faster: the bilateral cuts at discontinuities slow the 2×2 aggregates down. The fine level
-  // and the coarse levels from 8,192 cells use the OpenMP threads.
+  // Galerkin coarse operators, damped-Jacobi smoothing). On Cao et al.'s owl at their parameters
+  // (k = 2) 660 CG iterations with predict_start against their Jacobi CG's 8,908, and about 21×
+  // their numpy code's time on two threads (bench/RESULTS.md, "bini"); the bilateral cuts at
+  // discontinuities slow the 2×2 aggregates down. The fine level and the coarse levels from 8,192
+  // cells use the OpenMP threads; the loops are vectorized (AVX2 where the CPU has it).
   kMultigrid,
 };
 

@@ -45,22 +45,21 @@ void check_positive(double value, const char* name) {
 }
 
 
-// The arrays of the energy and of the weights' update (integrate_bini's per-pixel targets; z
-// padded).
-struct EnergyArrays {
+// integrate_bini's per-pixel arrays, for the energy, the weights' update and the system's build
+// (z padded; wu, wv, sq, thu and thv with one element more, see there).
+struct PixelArrays {
   const double* z;
   const double* sz;
   const double* sq;
-  const double* hu;
+  const double* hu;   // targets n_x (scaled form) or n_x / n_z
   const double* hv;
+  const double* thu;  // sz · hu
+  const double* thv;
   const double* prior;
   const double* lambda;
-  const std::uint8_t* has_left;
-  const std::uint8_t* has_right;
-  const std::uint8_t* has_up;
-  const std::uint8_t* has_down;
-  double* wu;
+  double* wu;  // the bilateral weights
   double* wv;
+  double* b;   // the system's right-hand side
   double k;
 };
 
@@ -71,12 +70,12 @@ struct EnergyArrays {
 // segments' constant offsets and the present ones picked by selects, so that the loops vectorize
 // with them; a missing neighbour's value is read and dropped.
 __attribute__((target_clones("avx2", "default"))) double energy_span(
-    const Grid& g, const EnergyArrays& e, bool reweigh, Index begin, Index end, double* term) {
+    const Grid& g, const PixelArrays& e, bool reweigh, Index begin, Index end, double* term) {
   const double* z = e.z;
-  const std::uint8_t* hl = e.has_left;
-  const std::uint8_t* hr = e.has_right;
-  const std::uint8_t* hup = e.has_up;
-  const std::uint8_t* hdn = e.has_down;
+  const std::uint8_t* hl = g.has_left.data();
+  const std::uint8_t* hr = g.has_right.data();
+  const std::uint8_t* hup = g.has_up.data();
+  const std::uint8_t* hdn = g.has_down.data();
   double* wu = e.wu;
   double* wv = e.wv;
   const double* sq = e.sq;
@@ -140,24 +139,11 @@ __attribute__((target_clones("avx2", "default"))) double energy_span(
   })[0];
 }
 
-// The inputs of the system's build (integrate_bini's per-pixel arrays; wu, wv, sq, thu and thv
-// with one element more, see there) and its right-hand side.
-struct SystemArrays {
-  const double* wu;
-  const double* wv;
-  const double* sq;
-  const double* thu;
-  const double* thv;
-  const double* prior;
-  const double* lambda;
-  double* b;
-};
-
 // The normal equations of E for fixed weights, part 1, pixels [begin, end): the right and down
 // edges' weights (w_u s_z,i² + (1 − w_u,j) s_z,j²; bini.hpp) and weighted targets, 0 where the
 // neighbour is missing. Neighbours at the segments' constant offsets, selects: it vectorizes.
 __attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g,
-                                                                   const SystemArrays& a,
+                                                                   const PixelArrays& a,
                                                                    System& s, Index begin,
                                                                    Index end) {
   const std::uint8_t* hr = g.has_right.data();
@@ -197,7 +183,7 @@ __attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g
 // Part 2, after part 1 for every pixel: the up weight's copy, the diagonal (Σ edge weights + λ),
 // its inverse (the Jacobi smoother's) and b = λ d + Σ of the edges' targets (bini.hpp).
 __attribute__((target_clones("avx2", "default"))) void build_rows(const Grid& g,
-                                                                  const SystemArrays& a,
+                                                                  const PixelArrays& a,
                                                                   System& s, Index begin,
                                                                   Index end) {
   const std::uint8_t* hl = g.has_left.data();
@@ -474,22 +460,6 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
   for (std::size_t i = 0; i < un; ++i) s.lambda_f[i] = static_cast<float>(s.lambda[i]);
   std::vector<double> b(un, 0.0);
 
-  const SystemArrays sa{wu_w.data(), wv_w.data(), sq.data(),       thu.data(),
-                        thv.data(),  prior.data(), s.lambda.data(), b.data()};
-  // The system for the current weights: the right and down edges, then (they need the left and
-  // up neighbours' edges) each pixel's diagonal and right-hand side. By fixed blocks.
-  const auto build = [&] {
-    const Index blocks = (n + bini_detail::kBlock - 1) / bini_detail::kBlock;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index k = 0; k < blocks; ++k) {
-      build_edges(g, sa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
-    }
-#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
-    for (Index k = 0; k < blocks; ++k) {
-      build_rows(g, sa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
-    }
-  };
-
   // The unknown, padded (z[−1] and z[n] are 0) for the stencils and the energy's neighbours.
   bini_detail::Padded z_storage(n);
   double* z = z_storage.data();
@@ -499,26 +469,29 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     }
   }
 
+  const PixelArrays pa{z      ,     sz.data(),     sq.data(),    hu.data(),   hv.data(),
+                       thu.data(),  thv.data(),    prior.data(), s.lambda.data(), wu_w.data(),
+                       wv_w.data(), b.data(),      options.k};
+  // The system for the current weights: the right and down edges, then (they need the left and
+  // up neighbours' edges) each pixel's diagonal and right-hand side. By fixed blocks.
+  const auto build = [&] {
+    const Index blocks = (n + bini_detail::kBlock - 1) / bini_detail::kBlock;
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index k = 0; k < blocks; ++k) {
+      build_edges(g, pa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
+    }
+#pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
+    for (Index k = 0; k < blocks; ++k) {
+      build_rows(g, pa, s, k * bini_detail::kBlock, std::min(n, (k + 1) * bini_detail::kBlock));
+    }
+  };
+
   // E(z) with the current weights; with `reweigh`, first sets pixel i's weights from z (they
   // are read at pixel i only, so the update and the energy share one pass).
-  const EnergyArrays ea{z,
-                        sz.data(),
-                        sq.data(),
-                        hu.data(),
-                        hv.data(),
-                        prior.data(),
-                        s.lambda.data(),
-                        g.has_left.data(),
-                        g.has_right.data(),
-                        g.has_up.data(),
-                        g.has_down.data(),
-                        wu_w.data(),
-                        wv_w.data(),
-                        options.k};
   const auto energy = [&](bool reweigh) {
     return bini_detail::block_sums_ranged<1>(
         n, nt, [&](Index begin, Index end, double* term, std::array<double, 1>& acc) {
-          acc[0] = energy_span(g, ea, reweigh, begin, end, term);
+          acc[0] = energy_span(g, pa, reweigh, begin, end, term);
         })[0];
   };
 

@@ -7,6 +7,30 @@
 
 namespace e3d::bini_detail {
 
+namespace {
+
+// The stencil of bini_system.hpp over [begin, end) for the values value(j) (a stored vector, or
+// one computed where it is read): the five values of each pixel at the segment's constant offsets.
+template <typename V>
+inline void stencil_of(const Grid& g, const System& s, V&& value, double* out, Index begin,
+                       Index end, std::size_t first) {
+  const float* wr = s.wr.data();
+  const float* wd = s.wd.data();
+  const float* wu = s.wu.data();
+  const float* lam = s.lambda_f.data();
+  double* o = out - begin;
+  for_each_segment(g, begin, end, first, [&](Index b, Index e, Index ou, Index od) {
+    for (Index i = b; i < e; ++i) {
+      const double pi = value(i);
+      o[i] = static_cast<double>(lam[i]) * pi + wr[i] * (pi - value(i + 1)) +
+             wr[i - 1] * (pi - value(i - 1)) + wd[i] * (pi - value(i + od)) +
+             wu[i] * (pi - value(i - ou));
+    }
+  });
+}
+
+}  // namespace
+
 // Built twice, for AVX2 and for the baseline, picked at load time: the segment loop is where the
 // solver spends most of its time, and AVX2 reads four doubles where SSE2 reads two. Without FMA
 // (not part of "avx2"), both builds round every operation the same way: the same bytes.
@@ -14,56 +38,15 @@ __attribute__((target_clones("avx2", "default"))) void stencil(const Grid& g, co
                                                                 const double* p, double* out,
                                                                 Index begin, Index end,
                                                                 std::size_t first) {
-  const float* wr = s.wr.data();
-  const float* wd = s.wd.data();
-  const float* wu = s.wu.data();
-  const float* lam = s.lambda_f.data();
-  for (std::size_t k = first; begin < end; ++k) {
-    const Segment& seg = g.segments[k];
-    const Index stop = std::min(end, seg.end);
-    const Index ou = seg.up_offset;
-    const Index od = seg.down_offset;
-    double* o = out - begin;
-    for (Index i = begin; i < stop; ++i) {
-      const double pi = p[i];
-      o[i] = static_cast<double>(lam[i]) * pi + wr[i] * (pi - p[i + 1]) + wr[i - 1] * (pi - p[i - 1]) +
-             wd[i] * (pi - p[i + od]) + wu[i] * (pi - p[i - ou]);
-    }
-    out += stop - begin;
-    begin = stop;
-  }
+  stencil_of(g, s, [p](Index j) { return p[j]; }, out, begin, end, first);
 }
 
-
-// The stencil of ω D⁻¹ r (bini_system.hpp), in the same order of operations as stencil's.
 __attribute__((target_clones("avx2", "default"))) void stencil_scaled(
     const Grid& g, const System& s, const double* r, double omega, double* out, Index begin,
     Index end, std::size_t first) {
   const float* inv = s.inv_diag.data();
-  const float* wr = s.wr.data();
-  const float* wd = s.wd.data();
-  const float* wu = s.wu.data();
-  const float* lam = s.lambda_f.data();
-  for (std::size_t k = first; begin < end; ++k) {
-    const Segment& seg = g.segments[k];
-    const Index stop = std::min(end, seg.end);
-    const Index ou = seg.up_offset;
-    const Index od = seg.down_offset;
-    double* o = out - begin;
-    for (Index i = begin; i < stop; ++i) {
-      const double pi = omega * inv[i] * r[i];
-      const double pr = omega * inv[i + 1] * r[i + 1];
-      const double pl = omega * inv[i - 1] * r[i - 1];
-      const double pd = omega * inv[i + od] * r[i + od];
-      const double pu = omega * inv[i - ou] * r[i - ou];
-      o[i] = static_cast<double>(lam[i]) * pi + wr[i] * (pi - pr) + wr[i - 1] * (pi - pl) +
-             wd[i] * (pi - pd) + wu[i] * (pi - pu);
-    }
-    out += stop - begin;
-    begin = stop;
-  }
+  stencil_of(g, s, [=](Index j) { return omega * inv[j] * r[j]; }, out, begin, end, first);
 }
-
 
 namespace {
 

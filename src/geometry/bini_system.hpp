@@ -89,6 +89,18 @@ struct Grid {
   std::vector<Segment> segments;  // cover [0, n) in order
 };
 
+// Calls f(b, e, up_offset, down_offset) for the pieces [b, e) of [begin, end) that the segments
+// cut it into, in order; `first` is the segment that holds begin (segment_of).
+template <typename F>
+inline void for_each_segment(const Grid& g, Index begin, Index end, std::size_t first, F&& f) {
+  for (std::size_t k = first; begin < end; ++k) {
+    const Segment& seg = g.segments[k];
+    const Index stop = std::min(end, seg.end);
+    f(begin, stop, seg.up_offset, seg.down_offset);
+    begin = stop;
+  }
+}
+
 // Cuts [0, n) into Grid::segments (after up, down and has_up, has_down are set). Greedy: a pixel
 // joins the current segment when its present neighbours agree with the segment's offsets, or
 // fix an offset the segment has not fixed yet; every offset keeps each pixel's neighbour index
@@ -146,13 +158,13 @@ struct Padded {
   [[nodiscard]] const double* data() const { return storage.data() + 1; }
 };
 
-// Padded single-precision vector: data()[-1] exists and stays 0, so that a pixel's left edge
-// weight is wr[i − 1] without a branch (0 where i has no left neighbour: then i − 1, if it
-// exists, has no right neighbour either).
+// Padded single-precision vector: data()[-1] and data()[n] exist and stay 0, so that a pixel's
+// left edge weight is wr[i − 1] without a branch (0 where i has no left neighbour: then i − 1, if
+// it exists, has no right neighbour either), and stencil_scaled may read inv_diag[i ± 1].
 struct PaddedFloat {
   std::vector<float> storage;
   PaddedFloat() = default;
-  explicit PaddedFloat(Index n) : storage(static_cast<std::size_t>(n) + 1, 0.0f) {}
+  explicit PaddedFloat(Index n) : storage(static_cast<std::size_t>(n) + 2, 0.0f) {}
   float* data() { return storage.data() + 1; }
   [[nodiscard]] const float* data() const { return storage.data() + 1; }
   float& operator[](std::size_t i) { return storage[i + 1]; }

@@ -44,14 +44,13 @@ void check_positive(double value, const char* name) {
   }
 }
 
-
 // integrate_bini's per-pixel arrays, for the energy, the weights' update and the system's build
 // (z padded; wu, wv, sq, thu and thv with one element more, see there).
 struct PixelArrays {
   const double* z;
   const double* sz;
   const double* sq;
-  const double* hu;   // targets n_x (scaled form) or n_x / n_z
+  const double* hu;  // targets n_x (scaled form) or n_x / n_z
   const double* hv;
   const double* thu;  // sz · hu
   const double* thv;
@@ -59,7 +58,7 @@ struct PixelArrays {
   const double* lambda;
   double* wu;  // the bilateral weights
   double* wv;
-  double* b;   // the system's right-hand side
+  double* b;  // the system's right-hand side
   double k;
 };
 
@@ -69,8 +68,10 @@ struct PixelArrays {
 // counting as 0. term is scratch for the block's per-pixel terms. The neighbours are read at the
 // segments' constant offsets and the present ones picked by selects, so that the loops vectorize
 // with them; a missing neighbour's value is read and dropped.
-__attribute__((target_clones("avx2", "default"))) double energy_span(
-    const Grid& g, const PixelArrays& e, bool reweigh, Index begin, Index end, double* term) {
+__attribute__((target_clones("avx2", "default"))) double energy_span(const Grid& g,
+                                                                     const PixelArrays& e,
+                                                                     bool reweigh, Index begin,
+                                                                     Index end, double* term) {
   const double* z = e.z;
   const std::uint8_t* hl = g.has_left.data();
   const std::uint8_t* hr = g.has_right.data();
@@ -87,15 +88,12 @@ __attribute__((target_clones("avx2", "default"))) double energy_span(
   const double kk = e.k;
   const Index first = begin;
   double* t_out = term - first;
-  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
-    const bini_detail::Segment& seg = g.segments[k];
-    const Index stop = std::min(end, seg.end);
-    const Index ou = seg.up_offset;
-    const Index od = seg.down_offset;
+  const auto piece = [&](Index from, Index stop, Index ou, Index od) {
     if (reweigh) {
-      for (Index i = begin; i < stop; ++i) {
-        // Every value is loaded, then the present ones selected (a load only under its condition
-        // would keep the loop from vectorizing).
+      for (Index i = from; i < stop; ++i) {
+        // Every value is loaded, then the present ones selected (a
+        // load only under its condition would keep the loop from
+        // vectorizing).
         const double zi = z[i];
         const double zr = z[i + 1];
         const double zl = z[i - 1];
@@ -108,10 +106,10 @@ __attribute__((target_clones("avx2", "default"))) double energy_span(
         wu[i] = kk * sq[i] * (bu * bu - fu * fu);
         wv[i] = kk * sq[i] * (bv * bv - fv * fv);
       }
-      bini_detail::sigmoid_span(wu, begin, stop);
-      bini_detail::sigmoid_span(wv, begin, stop);
+      bini_detail::sigmoid_span(wu, from, stop);
+      bini_detail::sigmoid_span(wv, from, stop);
     }
-    for (Index i = begin; i < stop; ++i) {
+    for (Index i = from; i < stop; ++i) {
       const double zi = z[i];
       const double szi = sz[i];
       const double wui = wu[i];
@@ -132,20 +130,18 @@ __attribute__((target_clones("avx2", "default"))) double energy_span(
       const double dz = zi - prior[i];
       t_out[i] = t + lambda[i] * dz * dz;
     }
-    begin = stop;
-  }
-  return bini_detail::sum_lanes<1>(0, end - first, [&](Index i, std::array<double, 1>& acc) {
-    acc[0] += term[i];
-  })[0];
+  };
+  bini_detail::for_each_segment(g, begin, end, bini_detail::segment_of(g, begin), piece);
+  return bini_detail::sum_lanes<1>(
+      0, end - first, [&](Index i, std::array<double, 1>& acc) { acc[0] += term[i]; })[0];
 }
 
 // The normal equations of E for fixed weights, part 1, pixels [begin, end): the right and down
 // edges' weights (w_u s_z,i² + (1 − w_u,j) s_z,j²; bini.hpp) and weighted targets, 0 where the
 // neighbour is missing. Neighbours at the segments' constant offsets, selects: it vectorizes.
 __attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g,
-                                                                   const PixelArrays& a,
-                                                                   System& s, Index begin,
-                                                                   Index end) {
+                                                                   const PixelArrays& a, System& s,
+                                                                   Index begin, Index end) {
   const std::uint8_t* hr = g.has_right.data();
   const std::uint8_t* hd = g.has_down.data();
   float* wr = s.wr.data();
@@ -157,11 +153,8 @@ __attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g
   const double* sq = a.sq;
   const double* thu = a.thu;
   const double* thv = a.thv;
-  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
-    const bini_detail::Segment& seg = g.segments[k];
-    const Index stop = std::min(end, seg.end);
-    const Index od = seg.down_offset;
-    for (Index i = begin; i < stop; ++i) {
+  const auto piece = [&](Index from, Index stop, Index /*ou*/, Index od) {
+    for (Index i = from; i < stop; ++i) {
       const double ar = wu[i];
       const double cr = 1.0 - wu[i + 1];
       const auto wr_i = static_cast<float>(ar * sq[i] + cr * sq[i + 1]);
@@ -176,16 +169,15 @@ __attribute__((target_clones("avx2", "default"))) void build_edges(const Grid& g
       wd[i] = hd[i] ? wd_i : 0.0f;
       gd[i] = hd[i] ? gd_i : 0.0;
     }
-    begin = stop;
-  }
+  };
+  bini_detail::for_each_segment(g, begin, end, bini_detail::segment_of(g, begin), piece);
 }
 
 // Part 2, after part 1 for every pixel: the up weight's copy, the diagonal (Σ edge weights + λ),
 // its inverse (the Jacobi smoother's) and b = λ d + Σ of the edges' targets (bini.hpp).
 __attribute__((target_clones("avx2", "default"))) void build_rows(const Grid& g,
-                                                                  const PixelArrays& a,
-                                                                  System& s, Index begin,
-                                                                  Index end) {
+                                                                  const PixelArrays& a, System& s,
+                                                                  Index begin, Index end) {
   const std::uint8_t* hl = g.has_left.data();
   const std::uint8_t* hu = g.has_up.data();
   const float* wr = s.wr.data();
@@ -198,11 +190,8 @@ __attribute__((target_clones("avx2", "default"))) void build_rows(const Grid& g,
   const double* lambda = a.lambda;
   const double* prior = a.prior;
   double* b = a.b;
-  for (std::size_t k = bini_detail::segment_of(g, begin); begin < end; ++k) {
-    const bini_detail::Segment& seg = g.segments[k];
-    const Index stop = std::min(end, seg.end);
-    const Index ou = seg.up_offset;
-    for (Index i = begin; i < stop; ++i) {
+  const auto piece = [&](Index from, Index stop, Index ou, Index /*od*/) {
+    for (Index i = from; i < stop; ++i) {
       const double wl_all = wr[i - 1];
       const double gl_all = gr[i - 1];
       const double wu_all = wd[i - ou];
@@ -217,8 +206,8 @@ __attribute__((target_clones("avx2", "default"))) void build_rows(const Grid& g,
       inv[i] = d > 0.0 ? static_cast<float>(1.0 / d) : 0.0f;
       b[i] = lambda[i] * prior[i] + gl_i - gr[i] + gu_i - gd[i];
     }
-    begin = stop;
-  }
+  };
+  bini_detail::for_each_segment(g, begin, end, bini_detail::segment_of(g, begin), piece);
 }
 
 // Halvings of an outer step that raises the energy before the loop stays where it was.
@@ -469,9 +458,9 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     }
   }
 
-  const PixelArrays pa{z      ,     sz.data(),     sq.data(),    hu.data(),   hv.data(),
-                       thu.data(),  thv.data(),    prior.data(), s.lambda.data(), wu_w.data(),
-                       wv_w.data(), b.data(),      options.k};
+  const PixelArrays pa{z,           sz.data(),  sq.data(),    hu.data(),       hv.data(),
+                       thu.data(),  thv.data(), prior.data(), s.lambda.data(), wu_w.data(),
+                       wv_w.data(), b.data(),   options.k};
   // The system for the current weights: the right and down edges, then (they need the left and
   // up neighbours' edges) each pixel's diagonal and right-hand side. By fixed blocks.
   const auto build = [&] {

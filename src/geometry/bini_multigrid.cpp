@@ -42,7 +42,8 @@ struct MgSolver::Impl {
     Index widest = 0;
     for (std::size_t cy = 0; cy < row_begin_.size(); ++cy) {
       row_segment_[cy] = segment_of(g, row_begin_[cy]);
-      if (cy + 1 < row_begin_.size()) widest = std::max(widest, row_begin_[cy + 1] - row_begin_[cy]);
+      if (cy + 1 < row_begin_.size())
+        widest = std::max(widest, row_begin_[cy + 1] - row_begin_[cy]);
     }
     scratch_.assign(static_cast<std::size_t>(std::max(1, threads)),
                     std::vector<double>(static_cast<std::size_t>(widest)));
@@ -86,8 +87,8 @@ struct MgSolver::Impl {
 
   // z = M⁻¹ r (one V-cycle from zero); returns r · z. The fine-level steps are fused into three
   // passes: the restriction to the level-1 cells of the pre-smoothing's residual r − A x, with
-  // x = ω D⁻¹ r computed where it is read (stencil_scaled); after the coarse correction, x = ω D⁻¹ r
-  // plus the prolonged correction; the post-smoothing written straight into z. r is padded.
+  // x = ω D⁻¹ r computed where it is read (stencil_scaled); after the coarse correction, x = ω D⁻¹
+  // r plus the prolonged correction; the post-smoothing written straight into z. r is padded.
   double precondition(const System& s, const double* r, double* z, Padded& work) {
     const Index n = g_.n;
     const float* inv = s.inv_diag.data();
@@ -129,10 +130,10 @@ struct MgSolver::Impl {
   static constexpr double kOmega = MgSolver::kOmega;
 
   const Grid& g_;
-  int nt_;                   // threads of the fine-level operator
-  std::vector<Index> cell_;  // fine index → level-1 cell
-  std::vector<Index> row_begin_;  // first fine index of each level-1 row (h1 + 1 entries)
-  std::vector<std::size_t> row_segment_;        // the segment that holds each row_begin_
+  int nt_;                                // threads of the fine-level operator
+  std::vector<Index> cell_;               // fine index → level-1 cell
+  std::vector<Index> row_begin_;          // first fine index of each level-1 row (h1 + 1 entries)
+  std::vector<std::size_t> row_segment_;  // the segment that holds each row_begin_
   std::vector<std::vector<double>> scratch_;  // per thread: A x of one level-1 row's pixels
   grid_multigrid::CoarseGrids grids_;
 };
@@ -193,9 +194,10 @@ int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<
                         " iterations");
     }
     const double alpha = rz / pq;
-    rr = block_sums_ranged<1>(n, nt, [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
-      acc[0] = cg_update_span(xd, pp, rd, qd, begin, end, alpha);
-    })[0];
+    rr = block_sums_ranged<1>(n, nt,
+                              [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
+                                acc[0] = cg_update_span(xd, pp, rd, qd, begin, end, alpha);
+                              })[0];
     ++it;
     if (!std::isfinite(rr)) {
       throw SolverError("integrate_bini: CG (multigrid) diverged after " + std::to_string(it) +

@@ -44,10 +44,10 @@ class MgSolver {
   CgWork work_;
 };
 
-// CG preconditioned with the multigrid V-cycle, from the given x (padded, as solve_cg's), stopping at
-// ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s).
-// ax, when given, is A x for the given x (n values), so that the first residual needs no
-// operator application.
+// CG preconditioned with the multigrid V-cycle, from the given x (padded, as solve_cg's), stopping
+// at ‖b − A x‖ ≤ tol · ‖b‖ or after max_iterations; returns the iterations. Calls mg.setup(s). ax,
+// when given, is A x for the given x (n values), so that the first residual needs no operator
+// application.
 int solve_cg_mg(const Grid& g, const System& s, MgSolver& mg, const std::vector<double>& b,
                 double* x, double tol, int max_iterations, int nt, const double* ax = nullptr);
 

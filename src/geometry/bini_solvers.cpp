@@ -11,8 +11,8 @@
 
 namespace e3d::bini_detail {
 
-int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, double* x,
-             double tol, int max_iterations, int nt) {
+int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, double* x, double tol,
+             int max_iterations, int nt) {
   const Index n = g.n;
   Padded p(n);
   std::vector<double> r(static_cast<std::size_t>(n));
@@ -94,8 +94,8 @@ IcSolver::IcSolver(const Grid& g) : g_(g), a_(g.n, g.n) {
   a_.makeCompressed();
 }
 
-int IcSolver::solve(const System& s, const std::vector<double>& b, double* x,
-                    double tol, int max_iterations) {
+int IcSolver::solve(const System& s, const std::vector<double>& b, double* x, double tol,
+                    int max_iterations) {
   // Column i holds rows up(i) < i − 1 < i < i + 1 < down(i), those present, in this order.
   double* v = a_.valuePtr();
   std::size_t k = 0;

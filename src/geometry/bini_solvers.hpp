@@ -14,8 +14,8 @@ namespace e3d::bini_detail {
 // Jacobi-preconditioned CG on A x = b from the given x (n values, padded: x[−1] and x[n] exist and
 // are 0), matrix-free. Stops at ‖r‖ ≤ tol · ‖b‖
 // or after max_iterations; returns the iterations. Throws SolverError on a breakdown.
-int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, double* x,
-             double tol, int max_iterations, int nt);
+int solve_cg(const Grid& g, const System& s, const std::vector<double>& b, double* x, double tol,
+             int max_iterations, int nt);
 
 // The same system assembled as an Eigen sparse matrix (pattern built once, values rewritten per
 // outer iteration) for CG preconditioned with incomplete Cholesky.

@@ -35,17 +35,19 @@ inline void stencil_of(const Grid& g, const System& s, V&& value, double* out, I
 // solver spends most of its time, and AVX2 reads four doubles where SSE2 reads two. Without FMA
 // (not part of "avx2"), both builds round every operation the same way: the same bytes.
 __attribute__((target_clones("avx2", "default"))) void stencil(const Grid& g, const System& s,
-                                                                const double* p, double* out,
-                                                                Index begin, Index end,
-                                                                std::size_t first) {
-  stencil_of(g, s, [p](Index j) { return p[j]; }, out, begin, end, first);
+                                                               const double* p, double* out,
+                                                               Index begin, Index end,
+                                                               std::size_t first) {
+  stencil_of(
+      g, s, [p](Index j) { return p[j]; }, out, begin, end, first);
 }
 
 __attribute__((target_clones("avx2", "default"))) void stencil_scaled(
     const Grid& g, const System& s, const double* r, double omega, double* out, Index begin,
     Index end, std::size_t first) {
   const float* inv = s.inv_diag.data();
-  stencil_of(g, s, [=](Index j) { return omega * inv[j] * r[j]; }, out, begin, end, first);
+  stencil_of(
+      g, s, [=](Index j) { return omega * inv[j] * r[j]; }, out, begin, end, first);
 }
 
 namespace {
@@ -66,14 +68,15 @@ inline double lanes4(Index begin, Index end, F&& term) {
 
 }  // namespace
 
-__attribute__((target_clones("avx2", "default"))) double dot_span(const double* a,
-                                                                   const double* b, Index begin,
-                                                                   Index end) {
+__attribute__((target_clones("avx2", "default"))) double dot_span(const double* a, const double* b,
+                                                                  Index begin, Index end) {
   return lanes4(begin, end, [&](Index i) { return a[i] * b[i]; });
 }
 
-__attribute__((target_clones("avx2", "default"))) double cg_update_span(
-    double* x, const double* p, double* r, const double* q, Index begin, Index end, double alpha) {
+__attribute__((target_clones("avx2", "default"))) double cg_update_span(double* x, const double* p,
+                                                                        double* r, const double* q,
+                                                                        Index begin, Index end,
+                                                                        double alpha) {
   return lanes4(begin, end, [&](Index i) {
     x[i] += alpha * p[i];
     const double ri = r[i] - alpha * q[i];
@@ -83,8 +86,8 @@ __attribute__((target_clones("avx2", "default"))) double cg_update_span(
 }
 
 __attribute__((target_clones("avx2", "default"))) double smooth_span(
-    const double* x, const double* r, const float* inv, const double* ax, double* z,
-    double omega, Index begin, Index end) {
+    const double* x, const double* r, const float* inv, const double* ax, double* z, double omega,
+    Index begin, Index end) {
   const double* a = ax - begin;
   return lanes4(begin, end, [&](Index i) {
     const double zi = x[i] + omega * inv[i] * (r[i] - a[i]);
@@ -93,17 +96,16 @@ __attribute__((target_clones("avx2", "default"))) double smooth_span(
   });
 }
 
-
-// e^x for x in [−708, 708]: x = k ln 2 + r with k the nearest integer to x / ln 2 and |r| ≤ ln 2 / 2
-// (ln 2 in two parts, the first with its low bits zero so that k · ln2_hi is exact: Cody and
+// e^x for x in [−708, 708]: x = k ln 2 + r with k the nearest integer to x / ln 2 and |r| ≤ ln 2 /
+// 2 (ln 2 in two parts, the first with its low bits zero so that k · ln2_hi is exact: Cody and
 // Waite's reduction), e^r by its Taylor series to r^13 (the next term is below 2^−57 of the sum),
 // times 2^k built from its exponent bits. The rounding to k adds and subtracts 1.5 · 2^52, whose
 // low mantissa bits then hold k. Every step is an ordinary operation, so loops of it vectorize.
 namespace {
-constexpr double kLog2e = 1.4426950408889634;        // 1 / ln 2
+constexpr double kLog2e = 1.4426950408889634;          // 1 / ln 2
 constexpr double kLn2Hi = 6.93147180369123816490e-01;  // ln 2, high 32 bits
 constexpr double kLn2Lo = 1.90821492927058770002e-10;  // ln 2 − kLn2Hi
-constexpr double kRound = 6755399441055744.0;         // 1.5 · 2^52
+constexpr double kRound = 6755399441055744.0;          // 1.5 · 2^52
 
 inline double exp_reduced(double x) {
   const double kd = x * kLog2e + kRound;
@@ -135,7 +137,7 @@ inline double exp_reduced(double x) {
 }  // namespace
 
 __attribute__((target_clones("avx2", "default"))) void sigmoid_span(double* t, Index begin,
-                                                                     Index end) {
+                                                                    Index end) {
   // −t clamped to ±708 (beyond, the weight is within 1e−307 of 0 or 1 anyway), then the weight:
   // two loops, as the compiler does not vectorize the clamp and the exponential in one.
   for (Index i = begin; i < end; ++i) t[i] = std::min(708.0, std::max(-708.0, -t[i]));

@@ -40,7 +40,8 @@ std::array<double, K> sum_lanes(Index begin, Index end, F&& body) {
   if (i < end) body(i++, l1);
   if (i < end) body(i++, l2);
   std::array<double, K> acc{};
-  for (std::size_t j = 0; j < static_cast<std::size_t>(K); ++j) acc[j] = (l0[j] + l1[j]) + (l2[j] + l3[j]);
+  for (std::size_t j = 0; j < static_cast<std::size_t>(K); ++j)
+    acc[j] = (l0[j] + l1[j]) + (l2[j] + l3[j]);
   return acc;
 }
 
@@ -52,7 +53,8 @@ std::array<double, K> block_sums(Index n, int nt, F&& body) {
   std::vector<std::array<double, K>> part(static_cast<std::size_t>(blocks));
 #pragma omp parallel for schedule(static) if (n >= kParallelMin) num_threads(nt)
   for (Index k = 0; k < blocks; ++k) {
-    part[static_cast<std::size_t>(k)] = sum_lanes<K>(k * kBlock, std::min(n, (k + 1) * kBlock), body);
+    part[static_cast<std::size_t>(k)] =
+        sum_lanes<K>(k * kBlock, std::min(n, (k + 1) * kBlock), body);
   }
   std::array<double, K> total{};
   for (const auto& a : part) {
@@ -85,7 +87,7 @@ struct Grid {
   std::vector<Index> pixel;  // i → y·W + x
   std::vector<Index> up, down;
   std::vector<std::uint8_t> has_left, has_right, has_up, has_down;
-  std::vector<Index> component;  // 4-connected component label
+  std::vector<Index> component;   // 4-connected component label
   std::vector<Segment> segments;  // cover [0, n) in order
 };
 
@@ -181,7 +183,7 @@ struct System {
   // The up weight again, per pixel (wd[up[i]], 0 where i has no up neighbour): inside a segment
   // the up neighbour's value is read at a constant offset, and a missing one must weigh 0.
   std::vector<float> wu;
-  Padded gr, gd;  // padded like wr, wd
+  Padded gr, gd;                     // padded like wr, wd
   std::vector<double> diag, lambda;  // diag = Σ weights + λ, exactly (for the assembled matrix)
   PaddedFloat inv_diag;              // Jacobi preconditioner and smoother (padded like wr)
   std::vector<float> lambda_f;       // λ for the matrix-free operator
@@ -252,11 +254,11 @@ std::array<double, K> block_sums_ranged(Index n, int nt, F&& body) {
 
 // q = A p, returns p · q.
 inline double apply(const Grid& g, const System& s, const double* p, double* q, int nt) {
-  return block_sums_ranged<1>(
-      g.n, nt, [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
-        stencil(g, s, p, q + begin, begin, end, segment_of(g, begin));
-        acc[0] = dot_span(p, q, begin, end);
-      })[0];
+  return block_sums_ranged<1>(g.n, nt,
+                              [&](Index begin, Index end, double*, std::array<double, 1>& acc) {
+                                stencil(g, s, p, q + begin, begin, end, segment_of(g, begin));
+                                acc[0] = dot_span(p, q, begin, end);
+                              })[0];
 }
 
 }  // namespace e3d::bini_detail

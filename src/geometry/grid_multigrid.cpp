@@ -121,7 +121,8 @@ void presmooth_and_restrict(Level& l, Level& c, int nt) {
       for (int cx = c.lo[ucy]; cx < c.hi[ucy]; ++cx) {
         double v = 0.0;
         for (int dy = 0; dy < 2 && 2 * cy + dy < l.h; ++dy) {
-          const double* r = rows.data() + static_cast<std::size_t>(dy) * static_cast<std::size_t>(w);
+          const double* r =
+              rows.data() + static_cast<std::size_t>(dy) * static_cast<std::size_t>(w);
           for (int dx = 0; dx < 2 && 2 * cx + dx < l.w; ++dx) v += r[2 * cx + dx];
         }
         cb[static_cast<std::ptrdiff_t>(cy) * c.w + cx] = v;

@@ -39,7 +39,9 @@ Grid grid_of(const std::vector<int>& mask, int height, int width) {
   for (std::size_t i = 0; i < un; ++i) {
     const int y = g.pixel[i] / width;
     const int x = g.pixel[i] % width;
-    const auto at = [&](int yy, int xx) { return index_of[static_cast<std::size_t>(yy * width + xx)]; };
+    const auto at = [&](int yy, int xx) {
+      return index_of[static_cast<std::size_t>(yy * width + xx)];
+    };
     g.has_left[i] = x > 0 && at(y, x - 1) >= 0;
     g.has_right[i] = x + 1 < width && at(y, x + 1) >= 0;
     const Index u = y > 0 ? at(y - 1, x) : -1;
@@ -217,8 +219,9 @@ TEST(BiniStencil, KernelsSumInTheLanesOfSumLanes) {
     const auto lanes = [&](auto&& term) {
       return sum_lanes<1>(0, n, [&](Index i, std::array<double, 1>& acc) { acc[0] += term(i); })[0];
     };
-    EXPECT_EQ(dot_span(a.data(), b.data(), 0, n),
-              lanes([&](Index i) { return a[static_cast<std::size_t>(i)] * b[static_cast<std::size_t>(i)]; }));
+    EXPECT_EQ(dot_span(a.data(), b.data(), 0, n), lanes([&](Index i) {
+                return a[static_cast<std::size_t>(i)] * b[static_cast<std::size_t>(i)];
+              }));
 
     const double alpha = 0.37;
     const double omega = 0.8;

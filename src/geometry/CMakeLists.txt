@@ -25,10 +25,13 @@ target_sources(elevate3d_geometry PRIVATE
 target_link_libraries(elevate3d_geometry PRIVATE OpenMP::OpenMP_CXX)
 # The energy's and the build's loops pick present neighbours by selects: only without trapping
 # math (no program here reads the floating-point exception flags) may the compiler compute both
-# sides and vectorize; they read and write a dozen arrays, more than the compiler's default of 10
-# run-time overlap tests. Values are unchanged: no reassociation, no contraction.
-set_source_files_properties(bini.cpp bini_system.cpp PROPERTIES COMPILE_OPTIONS
-  "-fno-trapping-math;--param=vect-max-version-for-alias-checks=40")
+# sides and vectorize; they read and write a dozen arrays, more than g++'s default of 10 run-time
+# overlap tests. Values are unchanged: no reassociation, no contraction. (g++'s spelling; other
+# compilers build the same code unvectorized there.)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(bini.cpp bini_system.cpp PROPERTIES COMPILE_OPTIONS
+    "-fno-trapping-math;--param=vect-max-version-for-alias-checks=40")
+endif()
 # Fusion by screened Poisson (DESIGN.md section 6): Open3D's reconstruction, Embree-backed
 # face-id rasters through elevate3d_render.
 target_sources(elevate3d_geometry PRIVATE

@@ -292,73 +292,18 @@ BiniResult integrate_bini(const BiniInput& input, const BiniOptions& options) {
     check_layer(input.kept_mask, "kept mask", height, width);
   }
 
-  // ---- Grid: foreground pixels, neighbours, components.
-  Grid g;
-  g.height = height;
-  g.width = width;
+  // ---- Grid: foreground pixels, neighbours, segments, components.
   const std::size_t npix = static_cast<std::size_t>(height) * static_cast<std::size_t>(width);
-  std::vector<Index> index_of(npix, -1);
-  for (std::size_t p = 0; p < npix; ++p) {
-    if (input.mask.data()[p] > 0.5f) {
-      index_of[p] = static_cast<Index>(g.pixel.size());
-      g.pixel.push_back(static_cast<Index>(p));
-    }
-  }
-  g.n = static_cast<Index>(g.pixel.size());
+  std::vector<std::uint8_t> foreground(npix);
+  for (std::size_t p = 0; p < npix; ++p) foreground[p] = input.mask.data()[p] > 0.5f ? 1 : 0;
+  const Grid g = bini_detail::make_grid(foreground, height, width);
   if (g.n == 0) {
     throw InputError("integrate_bini: the foreground mask has no pixel (all background)");
   }
   const Index n = g.n;
   const auto un = static_cast<std::size_t>(n);
   const int nt = options.threads > 0 ? options.threads : omp_get_max_threads();
-  g.up.resize(un);
-  g.down.resize(un);
-  g.has_left.resize(un);
-  g.has_right.resize(un);
-  g.has_up.resize(un);
-  g.has_down.resize(un);
-  for (Index i = 0; i < n; ++i) {
-    const auto ui = static_cast<std::size_t>(i);
-    const int y = g.pixel[ui] / width;
-    const int x = g.pixel[ui] % width;
-    const auto at = [&](int yy, int xx) {
-      return index_of[static_cast<std::size_t>(yy) * static_cast<std::size_t>(width) +
-                      static_cast<std::size_t>(xx)];
-    };
-    g.has_left[ui] = x > 0 && at(y, x - 1) >= 0;
-    g.has_right[ui] = x + 1 < width && at(y, x + 1) >= 0;
-    const Index u = y > 0 ? at(y - 1, x) : -1;
-    const Index d = y + 1 < height ? at(y + 1, x) : -1;
-    g.has_up[ui] = u >= 0;
-    g.has_down[ui] = d >= 0;
-    g.up[ui] = u >= 0 ? u : i;
-    g.down[ui] = d >= 0 ? d : i;
-  }
-  bini_detail::build_segments(g);
-  g.component.assign(un, -1);
-  Index components = 0;
-  {
-    std::vector<Index> stack;
-    for (Index s = 0; s < n; ++s) {
-      if (g.component[static_cast<std::size_t>(s)] >= 0) continue;
-      g.component[static_cast<std::size_t>(s)] = components;
-      stack.push_back(s);
-      while (!stack.empty()) {
-        const Index i = stack.back();
-        stack.pop_back();
-        const auto ui = static_cast<std::size_t>(i);
-        const Index nb[4] = {g.has_left[ui] ? i - 1 : -1, g.has_right[ui] ? i + 1 : -1,
-                             g.has_up[ui] ? g.up[ui] : -1, g.has_down[ui] ? g.down[ui] : -1};
-        for (const Index j : nb) {
-          if (j >= 0 && g.component[static_cast<std::size_t>(j)] < 0) {
-            g.component[static_cast<std::size_t>(j)] = components;
-            stack.push_back(j);
-          }
-        }
-      }
-      ++components;
-    }
-  }
+  const Index components = g.components;
 
   // ---- Per-pixel targets (pixel units) and prior. The one place where world units come in.
   // Each difference term of pixel i is (sz_i·u − hu_i)² (and likewise for v): scaled form

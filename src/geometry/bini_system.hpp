@@ -88,6 +88,7 @@ struct Grid {
   std::vector<Index> up, down;
   std::vector<std::uint8_t> has_left, has_right, has_up, has_down;
   std::vector<Index> component;   // 4-connected component label
+  Index components = 0;           // their count
   std::vector<Segment> segments;  // cover [0, n) in order
 };
 
@@ -151,27 +152,26 @@ inline void build_segments(Grid& g) {
   if (n > 0) close(n);
 }
 
-// Padded vector: data()[-1] and data()[n] exist and stay 0.
-struct Padded {
-  std::vector<double> storage;
-  Padded() = default;
-  explicit Padded(Index n) : storage(static_cast<std::size_t>(n) + 2, 0.0) {}
-  double* data() { return storage.data() + 1; }
-  [[nodiscard]] const double* data() const { return storage.data() + 1; }
-};
+// The grid of an H×W foreground (row-major, nonzero = foreground): pixels, neighbours, segments
+// and components. n = 0 for an empty foreground.
+Grid make_grid(const std::vector<std::uint8_t>& foreground, int height, int width);
 
-// Padded single-precision vector: data()[-1] and data()[n] exist and stay 0, so that a pixel's
-// left edge weight is wr[i − 1] without a branch (0 where i has no left neighbour: then i − 1, if
-// it exists, has no right neighbour either), and stencil_scaled may read inv_diag[i ± 1].
-struct PaddedFloat {
-  std::vector<float> storage;
-  PaddedFloat() = default;
-  explicit PaddedFloat(Index n) : storage(static_cast<std::size_t>(n) + 2, 0.0f) {}
-  float* data() { return storage.data() + 1; }
-  [[nodiscard]] const float* data() const { return storage.data() + 1; }
-  float& operator[](std::size_t i) { return storage[i + 1]; }
-  const float& operator[](std::size_t i) const { return storage[i + 1]; }
+// Padded vector: data()[-1] and data()[n] exist and stay 0, so that the stencils read i ± 1
+// without a branch. For the weights: a pixel's left edge weight is wr[i − 1] (0 where i has no
+// left neighbour: then i − 1, if it exists, has no right neighbour either); stencil_scaled reads
+// inv_diag[i ± 1]. operator[] indexes the n values.
+template <typename T>
+struct PaddedVector {
+  std::vector<T> storage;
+  PaddedVector() = default;
+  explicit PaddedVector(Index n) : storage(static_cast<std::size_t>(n) + 2, T(0)) {}
+  T* data() { return storage.data() + 1; }
+  [[nodiscard]] const T* data() const { return storage.data() + 1; }
+  T& operator[](std::size_t i) { return storage[i + 1]; }
+  const T& operator[](std::size_t i) const { return storage[i + 1]; }
 };
+using Padded = PaddedVector<double>;
+using PaddedFloat = PaddedVector<float>;
 
 // The matrix entries are stored in single precision: the CG loops are bound by memory traffic,
 // and rounding the weights (sigmoids in (0, 1)) to 24 bits changes the system by ~1e−7 relative,

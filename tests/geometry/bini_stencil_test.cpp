@@ -15,44 +15,11 @@
 namespace e3d::bini_detail {
 namespace {
 
-// The pixel grid of a mask, as integrate_bini builds it (foreground in row-major order; a
-// missing up or down neighbour is the pixel itself), with its segments.
+// The pixel grid of a mask, as integrate_bini builds it (make_grid).
 Grid grid_of(const std::vector<int>& mask, int height, int width) {
-  Grid g;
-  g.height = height;
-  g.width = width;
-  std::vector<Index> index_of(mask.size(), -1);
-  for (std::size_t p = 0; p < mask.size(); ++p) {
-    if (mask[p] != 0) {
-      index_of[p] = static_cast<Index>(g.pixel.size());
-      g.pixel.push_back(static_cast<Index>(p));
-    }
-  }
-  g.n = static_cast<Index>(g.pixel.size());
-  const auto un = static_cast<std::size_t>(g.n);
-  g.up.resize(un);
-  g.down.resize(un);
-  g.has_left.resize(un);
-  g.has_right.resize(un);
-  g.has_up.resize(un);
-  g.has_down.resize(un);
-  for (std::size_t i = 0; i < un; ++i) {
-    const int y = g.pixel[i] / width;
-    const int x = g.pixel[i] % width;
-    const auto at = [&](int yy, int xx) {
-      return index_of[static_cast<std::size_t>(yy * width + xx)];
-    };
-    g.has_left[i] = x > 0 && at(y, x - 1) >= 0;
-    g.has_right[i] = x + 1 < width && at(y, x + 1) >= 0;
-    const Index u = y > 0 ? at(y - 1, x) : -1;
-    const Index d = y + 1 < height ? at(y + 1, x) : -1;
-    g.has_up[i] = u >= 0;
-    g.has_down[i] = d >= 0;
-    g.up[i] = u >= 0 ? u : static_cast<Index>(i);
-    g.down[i] = d >= 0 ? d : static_cast<Index>(i);
-  }
-  build_segments(g);
-  return g;
+  std::vector<std::uint8_t> foreground(mask.size());
+  for (std::size_t p = 0; p < mask.size(); ++p) foreground[p] = mask[p] != 0 ? 1 : 0;
+  return make_grid(foreground, height, width);
 }
 
 // Random positive weights on the grid's edges (0 where an edge is missing), λ on some pixels.
